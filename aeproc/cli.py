@@ -1,0 +1,76 @@
+"""The ``aeproc`` command line.
+
+Each subcommand parses its arguments, calls one library function and prints a
+short summary. No logic lives here. User errors (:class:`aeproc.errors.AeprocError`,
+any :class:`ValueError`, missing files) exit with status 2 and one line on
+stderr, without a traceback.
+
+Subcommands register themselves in ``_COMMANDS``: a list of functions that each
+add one sub-parser and set its ``func`` default to a handler ``(args) -> int``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+from collections.abc import Callable, Sequence
+
+from aeproc._version import __version__
+
+
+def _cmd_info(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("info", help="print the versions of aeproc and its main dependencies")
+    p.set_defaults(func=_run_info)
+
+
+def _run_info(args: argparse.Namespace) -> int:
+    from importlib.metadata import PackageNotFoundError, version
+
+    print(f"aeproc {__version__}")
+    for dist in ("obspy", "numpy", "scipy", "pandas", "matplotlib", "h5py", "vallenae", "nptdms"):
+        try:
+            print(f"  {dist} {version(dist)}")
+        except PackageNotFoundError:
+            print(f"  {dist} (not installed)")
+    return 0
+
+
+_COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
+    _cmd_info,
+]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Return the argument parser with every registered subcommand."""
+    parser = argparse.ArgumentParser(
+        prog="aeproc",
+        description="Acoustic emission in sheared granular materials.",
+    )
+    parser.add_argument("--version", action="version", version=f"aeproc {__version__}")
+    parser.add_argument("-v", "--verbose", action="count", default=0, help="more log output")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for add in _COMMANDS:
+        add(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the CLI; return the exit status (0 success, 2 user error)."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    level = logging.WARNING - 10 * min(args.verbose, 2)
+    logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
+    try:
+        return int(args.func(args) or 0)
+    except (ValueError, FileNotFoundError, IsADirectoryError, PermissionError, KeyError) as exc:
+        msg = exc.args[0] if isinstance(exc, KeyError) and exc.args else exc
+        print(f"aeproc {args.command}: error: {msg}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"aeproc {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,13 @@
+#!/usr/bin/env bash
+# Run the aeproc test suite on a fresh machine: make .venv if needed, install
+# aeproc with its test extra into it, lint, then run pytest on both cores.
+# Extra arguments go to pytest (e.g. `bash scripts/test.sh -k contact`).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+PYTHON=${PYTHON:-python3}
+if [ ! -x .venv/bin/python ]; then
+    "$PYTHON" -m venv .venv
+fi
+.venv/bin/python -m pip install --quiet --disable-pip-version-check -e '.[test]'
+.venv/bin/python -m ruff check .
+exec .venv/bin/python -m pytest -n 2 "$@"
