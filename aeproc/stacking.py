@@ -1,0 +1,1126 @@
+"""Coherent (superposed-epoch) stacks of stress and AE activity around stress jumps.
+
+A *stack* cuts one epoch per reference time (a stress jump) out of a quantity,
+puts the epochs on a common relative axis and summarises them bin by bin:
+mean, median, quantiles, the number of epochs that cover each bin, a bootstrap
+confidence band of the mean, and a *null* stack built from randomly placed
+epochs, so that a feature of the stack (e.g. "HF activity rises before jumps")
+can be given a significance (:meth:`Stack.significance`).
+
+Three kinds of data are stacked, all through :func:`stack`:
+
+- a continuous trace (the stress, an RMS envelope): each epoch is resampled on
+  a common relative grid by linear interpolation (the paper's "mean stress
+  jump", Fig. 9a);
+- an event catalog: counts of events per bin, or the sum of a column per bin
+  (``signal_strength_Vs``, the paper's V·s energy; Fig. 9b, c);
+- the same on plain arrays (:func:`stack_events`, :func:`stack_trace`).
+
+Epochs are aligned on time (axis in s) or on shear displacement (axis in m,
+displacement = ``displacement_rate_m_per_s`` × time since the record start).
+
+Conventions
+-----------
+- A bin is ``[lo, hi)`` relative to the reference. An epoch contributes to a bin
+  only if the whole bin lies inside the record span (events) or the grid point
+  lies within the sampled trace (traces); otherwise the epoch's value there is
+  NaN and ``n_epochs`` for that bin is one less. Epochs cut by the record ends
+  are therefore counted correctly instead of biasing the mean low.
+- **Null stack.** ``n_null`` realisations, each of as many epochs as the real
+  stack, with reference positions drawn uniformly over the *valid span*: the
+  positions whose whole window fits inside the record. By default
+  (``null_exclusion=0``) the null epochs may fall near real jumps — the null is
+  then "the activity at an arbitrary time", and the test is conservative.
+  ``null_exclusion=r`` removes positions within ``r`` (axis units) of any real
+  jump. An empty valid span raises :class:`~aeproc.errors.AeprocError`.
+- **Bootstrap.** ``n_boot`` resamples of the epochs with replacement (multinomial
+  weights, one matrix product); the band is the percentile interval of the
+  resampled means at level ``ci``.
+- **Empty catalog.** An empty catalog is a measurement (no event in any window):
+  the stack is all zeros with ``n_epochs`` counted as usual, and a
+  :class:`UserWarning` says the catalog was empty. No jumps, or a window longer
+  than the record, raise :class:`~aeproc.errors.AeprocError`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import warnings
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Literal
+
+import numpy as np
+
+from aeproc._util import atomic_path, get_logger
+from aeproc._version import __version__
+from aeproc.errors import AeprocError
+from models._checks import choice, finite_array, in_range, positive, positive_int
+
+if TYPE_CHECKING:  # pragma: no cover
+    import pandas as pd
+    from obspy import Trace
+
+log = get_logger(__name__)
+
+Align = Literal["time", "displacement"]
+_CHUNK = 4_000_000  # floats per working block of the null/bootstrap loops (~32 MB)
+
+
+# --------------------------------------------------------------------------------------
+# results
+# --------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Significance:
+    """A one-sided permutation test of a stack feature against its null stack.
+
+    Attributes
+    ----------
+    window : tuple of float
+        Relative axis interval ``[lo, hi)`` (axis units) the statistic averages over.
+    observed : float
+        Mean of the stack mean over the bins in ``window``.
+    null_mean : float
+        Mean of the same statistic over the null realisations.
+    null_std : float
+        Its standard deviation over the null realisations.
+    p_value : float
+        ``(1 + #(null ≥ observed)) / (1 + n_null)`` for ``alternative="greater"``
+        (``≤`` for ``"less"``); never 0, so it is a valid permutation p-value.
+    n_null : int
+        Number of null realisations.
+    alternative : str
+        ``"greater"`` or ``"less"``.
+    """
+
+    window: tuple[float, float]
+    observed: float
+    null_mean: float
+    null_std: float
+    p_value: float
+    n_null: int
+    alternative: str
+
+    @property
+    def ratio(self) -> float:
+        """``observed / null_mean`` (NaN when the null mean is 0)."""
+        return self.observed / self.null_mean if self.null_mean != 0 else math.nan
+
+
+@dataclass(frozen=True)
+class Stack:
+    """A superposed-epoch stack: epochs on a relative axis and their summaries.
+
+    Attributes
+    ----------
+    name : str
+        Short name (``"stress"``, ``"hf_counts"``, ``"lf_energy"``, ...).
+    unit : str
+        Unit of the stacked values (``"Pa"``, ``"events per bin"``, ``"V s per bin"``).
+    axis : ndarray, shape (n_points,)
+        Relative coordinate of each grid point or bin centre, in ``axis_unit``.
+    axis_unit : str
+        ``"s"`` (aligned on time) or ``"m"`` (aligned on displacement).
+    edges : ndarray, shape (n_points + 1,) or None
+        Relative bin edges for event stacks; None for trace stacks.
+    epochs : ndarray, shape (n_epochs, n_points)
+        One row per reference; NaN where the record does not cover the point.
+    references : ndarray, shape (n_epochs,)
+        The reference positions (axis units, since the record start).
+    mean, median : ndarray, shape (n_points,)
+        NaN-aware summaries over epochs.
+    quantile_levels : tuple of float
+        Levels of the rows of ``quantiles``.
+    quantiles : ndarray, shape (n_levels, n_points)
+    n_epochs : ndarray of int64, shape (n_points,)
+        Number of epochs contributing to each point.
+    ci : float
+        Level of the bootstrap band.
+    ci_low, ci_high : ndarray, shape (n_points,)
+        Percentile bootstrap band of the mean (NaN when ``n_boot == 0``).
+    null : ndarray, shape (n_null, n_points) or None
+        Stack means of the null realisations.
+    kind : str
+        ``"trace"`` or ``"events"``.
+    settings : dict
+        Everything needed to reproduce the stack (window, bins, n_boot, ...).
+    """
+
+    name: str
+    unit: str
+    axis: np.ndarray
+    axis_unit: str
+    edges: np.ndarray | None
+    epochs: np.ndarray
+    references: np.ndarray
+    mean: np.ndarray
+    median: np.ndarray
+    quantile_levels: tuple[float, ...]
+    quantiles: np.ndarray
+    n_epochs: np.ndarray
+    ci: float
+    ci_low: np.ndarray
+    ci_high: np.ndarray
+    null: np.ndarray | None
+    kind: str
+    settings: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def null_mean(self) -> np.ndarray | None:
+        """Mean over null realisations, per point (None without a null stack)."""
+        return None if self.null is None else self.null.mean(axis=0)
+
+    def null_band(self, level: float | None = None) -> tuple[np.ndarray, np.ndarray] | None:
+        """Central ``level`` interval (default ``ci``) of the null realisations, per point."""
+        if self.null is None:
+            return None
+        level = self.ci if level is None else in_range("level", level, 0, 1, closed="neither")
+        lo, hi = np.quantile(self.null, [(1 - level) / 2, (1 + level) / 2], axis=0)
+        return lo, hi
+
+    def significance(
+        self,
+        window: tuple[float, float],
+        *,
+        alternative: Literal["greater", "less"] = "greater",
+    ) -> Significance:
+        """Permutation test of the mean over ``window`` against the null stack.
+
+        Parameters
+        ----------
+        window : (lo, hi)
+            Relative axis interval in ``axis_unit``; points with ``lo ≤ axis < hi``
+            enter the statistic (e.g. ``(-0.5, 0)`` for the half second before jumps).
+        alternative : {"greater", "less"}
+            Direction of the alternative hypothesis.
+
+        Returns
+        -------
+        Significance
+        """
+        choice("alternative", alternative, ("greater", "less"))
+        if self.null is None:
+            raise AeprocError(f"stack {self.name!r} has no null stack (made with n_null=0)")
+        lo, hi = (float(w) for w in window)
+        sel = (self.axis >= lo) & (self.axis < hi)
+        if not sel.any():
+            raise AeprocError(
+                f"window {window!r} holds no point of stack {self.name!r}, whose axis spans "
+                f"[{self.axis[0]:g}, {self.axis[-1]:g}] {self.axis_unit}"
+            )
+        obs = float(np.nanmean(self.mean[sel]))
+        null = np.nanmean(self.null[:, sel], axis=1)
+        hits = np.sum(null >= obs) if alternative == "greater" else np.sum(null <= obs)
+        return Significance(
+            window=(lo, hi),
+            observed=obs,
+            null_mean=float(null.mean()),
+            null_std=float(null.std(ddof=1)) if null.size > 1 else math.nan,
+            p_value=float((1 + hits) / (1 + null.size)),
+            n_null=int(null.size),
+            alternative=alternative,
+        )
+
+    def to_frame(self) -> pd.DataFrame:
+        """Return the per-point summaries as a tidy DataFrame (one row per point)."""
+        import pandas as pd
+
+        cols: dict[str, Any] = {
+            "stack": self.name,
+            "unit": self.unit,
+            "axis": self.axis,
+            "axis_unit": self.axis_unit,
+            "n_epochs": self.n_epochs,
+            "mean": self.mean,
+            "median": self.median,
+        }
+        for q, row in zip(self.quantile_levels, self.quantiles, strict=True):
+            cols[f"q{q:g}"] = row
+        cols["ci_low"], cols["ci_high"] = self.ci_low, self.ci_high
+        band = self.null_band()
+        if band is not None:
+            cols["null_mean"] = self.null_mean
+            cols["null_low"], cols["null_high"] = band
+        return pd.DataFrame(cols)
+
+
+# --------------------------------------------------------------------------------------
+# interval helpers (shared by the null placement and the coincidence statistic)
+# --------------------------------------------------------------------------------------
+
+
+def _merged(
+    centres: np.ndarray, half: float, lo: float, hi: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Union of ``[c - half, c + half]`` clipped to ``[lo, hi]``, as disjoint sorted intervals."""
+    c = np.sort(np.asarray(centres, dtype=float))
+    a = np.clip(c - half, lo, hi)
+    b = np.clip(c + half, lo, hi)
+    keep = b > a
+    a, b = a[keep], b[keep]
+    if a.size == 0:
+        return a, b
+    # equal widths: sorted by start means sorted by end, so a new run starts where a > previous b
+    new = np.r_[True, a[1:] > np.maximum.accumulate(b)[:-1]]
+    starts = a[new]
+    ends = np.maximum.reduceat(b, np.flatnonzero(new))
+    return starts, ends
+
+
+def _complement(lo: float, hi: float, starts: np.ndarray, ends: np.ndarray):
+    """``[lo, hi]`` minus the disjoint sorted intervals ``[starts, ends]``."""
+    a = np.r_[lo, ends]
+    b = np.r_[starts, hi]
+    keep = b > a
+    return a[keep], b[keep]
+
+
+def _uniform_on(a: np.ndarray, b: np.ndarray, size: Any, rng: np.random.Generator) -> np.ndarray:
+    """Draw positions uniformly on the union of disjoint intervals ``[a, b]``."""
+    lengths = b - a
+    cum = np.cumsum(lengths)
+    u = rng.uniform(0.0, cum[-1], size=size)
+    k = np.minimum(np.searchsorted(cum, u, side="right"), len(a) - 1)
+    return a[k] + (u - (cum[k] - lengths[k]))
+
+
+# --------------------------------------------------------------------------------------
+# array layer
+# --------------------------------------------------------------------------------------
+
+
+def event_epochs(
+    positions: np.ndarray,
+    references: np.ndarray,
+    *,
+    edges: np.ndarray,
+    span: tuple[float, float],
+    weights: np.ndarray | None = None,
+) -> np.ndarray:
+    """Counts (or weight sums) of events per relative bin, one row per reference.
+
+    Parameters
+    ----------
+    positions : array_like, shape (n_events,)
+        Event positions (s or m, same origin as ``references``), any order.
+    references : array_like, shape (n_epochs,)
+        Reference positions (the jumps).
+    edges : array_like, shape (n_bins + 1,)
+        Increasing relative bin edges; bin k is ``[edges[k], edges[k+1])``.
+    span : (start, end)
+        Record span; bins not wholly inside it are NaN for that epoch.
+    weights : array_like, shape (n_events,), optional
+        Sum these per bin instead of counting (e.g. ``signal_strength_Vs``).
+
+    Returns
+    -------
+    ndarray, shape (n_epochs, n_bins)
+
+    Examples
+    --------
+    >>> event_epochs([0.1, 0.2, 1.4], [1.0], edges=[-1, 0, 1], span=(0, 3)).tolist()
+    [[2.0, 1.0]]
+    """
+    pos = np.asarray(positions, dtype=float)
+    order = np.argsort(pos, kind="stable")
+    pos = pos[order]
+    # weights summed segment by segment (np.add.reduceat), not as differences of a cumulative
+    # sum: a power-law catalog would lose the small bins to cancellation against the large ones
+    w = None if weights is None else np.r_[np.asarray(weights, dtype=float)[order], 0.0]
+    ref = np.asarray(references, dtype=float)
+    e = np.asarray(edges, dtype=float)
+    out = np.empty((ref.size, e.size - 1))
+    rows = max(1, _CHUNK // e.size)
+    for i in range(0, ref.size, rows):
+        absolute = ref[i : i + rows, None] + e[None, :]
+        idx = np.searchsorted(pos, absolute, side="left")
+        n_in = np.diff(idx, axis=1)
+        if w is None:
+            block = n_in.astype(float)
+        else:
+            sums = np.add.reduceat(w, idx.ravel()).reshape(idx.shape)[:, :-1]
+            block = np.where(n_in > 0, sums, 0.0)
+        inside = (absolute[:, :-1] >= span[0]) & (absolute[:, 1:] <= span[1])
+        out[i : i + rows] = np.where(inside, block, np.nan)
+    return out
+
+
+def trace_epochs(
+    x: np.ndarray,
+    references: np.ndarray,
+    *,
+    x0: float,
+    dx: float,
+    grid: np.ndarray,
+) -> np.ndarray:
+    """Linearly interpolate a uniformly sampled series on ``references + grid``.
+
+    Parameters
+    ----------
+    x : array_like, shape (n_samples,)
+        The series; sample k sits at ``x0 + k * dx``.
+    references : array_like, shape (n_epochs,)
+    x0, dx : float
+        Position of the first sample and the sample spacing (s or m).
+    grid : array_like, shape (n_points,)
+        Relative positions to sample each epoch at.
+
+    Returns
+    -------
+    ndarray, shape (n_epochs, n_points)
+        NaN where a point falls outside the sampled range.
+
+    Examples
+    --------
+    >>> trace_epochs([0., 1., 2., 3.], [1.5], x0=0, dx=1, grid=[-0.5, 0, 2]).tolist()
+    [[1.0, 1.5, nan]]
+    """
+    y = np.asarray(x, dtype=float)
+    ref = np.asarray(references, dtype=float)
+    g = np.asarray(grid, dtype=float)
+    out = np.empty((ref.size, g.size))
+    rows = max(1, _CHUNK // max(g.size, 1))
+    last = y.size - 1
+    for i in range(0, ref.size, rows):
+        u = (ref[i : i + rows, None] + g[None, :] - x0) / dx  # fractional sample index
+        k = np.clip(np.floor(u).astype(np.int64), 0, max(y.size - 2, 0))
+        f = u - k
+        k1 = np.minimum(k + 1, y.size - 1)
+        vals = y[k] * (1 - f) + y[k1] * f
+        inside = (u >= -1e-9) & (u <= last + 1e-9)  # 1e-9 sample: round-off at the ends
+        out[i : i + rows] = np.where(inside, vals, np.nan)
+    return out
+
+
+def _summaries(
+    epochs: np.ndarray,
+    *,
+    quantile_levels: Sequence[float],
+    n_boot: int,
+    ci: float,
+    rng: np.random.Generator,
+) -> dict[str, np.ndarray]:
+    valid = ~np.isnan(epochs)
+    n = valid.sum(axis=0).astype(np.int64)
+    filled = np.where(valid, epochs, 0.0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mean = filled.sum(axis=0) / n
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN columns stay NaN
+        median = np.nanmedian(epochs, axis=0)
+        qs = (
+            np.nanquantile(epochs, list(quantile_levels), axis=0)
+            if quantile_levels
+            else np.empty((0, epochs.shape[1]))
+        )
+    lo = np.full(epochs.shape[1], np.nan)
+    hi = lo.copy()
+    m = epochs.shape[0]
+    if n_boot > 0 and m > 0:
+        boots = np.empty((n_boot, epochs.shape[1]))
+        rows = max(1, _CHUNK // max(m, 1))
+        for i in range(0, n_boot, rows):
+            W = rng.multinomial(m, np.full(m, 1.0 / m), size=min(rows, n_boot - i)).astype(float)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                boots[i : i + W.shape[0]] = (W @ filled) / (W @ valid)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            lo, hi = np.nanquantile(boots, [(1 - ci) / 2, (1 + ci) / 2], axis=0)
+    return {"mean": mean, "median": median, "quantiles": qs, "n_epochs": n, "ci_low": lo,
+            "ci_high": hi}
+
+
+def _null_references(
+    references: np.ndarray,
+    *,
+    valid: tuple[float, float],
+    exclusion: float,
+    size: tuple[int, int],
+    rng: np.random.Generator,
+    what: str,
+) -> np.ndarray:
+    lo, hi = valid
+    a, b = np.array([lo]), np.array([hi])
+    if exclusion > 0:
+        a, b = _complement(lo, hi, *_merged(references, exclusion, lo, hi))
+    if a.size == 0 or np.sum(b - a) <= 0:
+        raise AeprocError(
+            f"no room for the null stack of {what}: the valid span [{lo:g}, {hi:g}] minus "
+            f"null_exclusion={exclusion:g} around {references.size} jumps is empty; "
+            "lower null_exclusion or set n_null=0"
+        )
+    return _uniform_on(a, b, size, rng)
+
+
+def _build(
+    epochs_of,
+    references: np.ndarray,
+    *,
+    axis: np.ndarray,
+    edges: np.ndarray | None,
+    valid: tuple[float, float],
+    name: str,
+    unit: str,
+    axis_unit: str,
+    kind: str,
+    quantile_levels: Sequence[float],
+    n_boot: int,
+    ci: float,
+    n_null: int,
+    null_exclusion: float,
+    rng: np.random.Generator,
+    settings: dict[str, Any],
+) -> Stack:
+    n_boot = positive_int("n_boot", n_boot, minimum=0)
+    n_null = positive_int("n_null", n_null, minimum=0)
+    ci = in_range("ci", ci, 0, 1, closed="neither")
+    levels = tuple(in_range("quantile level", q, 0, 1) for q in quantile_levels)
+    null_exclusion = positive("null_exclusion", null_exclusion, allow_zero=True)
+    epochs = epochs_of(references)
+    s = _summaries(epochs, quantile_levels=levels, n_boot=n_boot, ci=ci, rng=rng)
+    null = None
+    if n_null > 0:
+        refs = _null_references(references, valid=valid, exclusion=null_exclusion,
+                                size=(n_null, references.size), rng=rng, what=name)
+        null = np.empty((n_null, axis.size))
+        rows = max(1, _CHUNK // max(references.size * axis.size, 1))
+        for i in range(0, n_null, rows):
+            block = refs[i : i + rows]
+            e = epochs_of(block.ravel()).reshape(block.shape[0], block.shape[1], axis.size)
+            null[i : i + rows] = e.mean(axis=1)  # null epochs lie wholly in the record: no NaN
+    settings = {**settings, "n_boot": n_boot, "ci": ci, "n_null": n_null,
+                "null_exclusion": null_exclusion, "null_valid_span": list(valid),
+                "quantile_levels": list(levels), "aeproc_version": __version__}
+    return Stack(name=name, unit=unit, axis=axis, axis_unit=axis_unit, edges=edges,
+                 epochs=epochs, references=np.asarray(references, dtype=float),
+                 mean=s["mean"], median=s["median"], quantile_levels=levels,
+                 quantiles=s["quantiles"], n_epochs=s["n_epochs"], ci=ci, ci_low=s["ci_low"],
+                 ci_high=s["ci_high"], null=null, kind=kind, settings=settings)
+
+
+def _window(before: float, after: float, span: tuple[float, float], what: str, unit: str):
+    before = float(before)
+    after = float(after)
+    if not (np.isfinite(before) and np.isfinite(after)) or before + after <= 0:
+        raise AeprocError(
+            f"window (before={before:g}, after={after:g}) {unit} must have before + after > 0"
+        )
+    length = span[1] - span[0]
+    if before + after > length:
+        raise AeprocError(
+            f"window before={before:g} + after={after:g} = {before + after:g} {unit} is longer "
+            f"than the record span of {what} ({length:g} {unit}); shorten the window"
+        )
+    return before, after
+
+
+def _refs(references: Any) -> np.ndarray:
+    ref = finite_array("jump positions", references, ndim=1)
+    if ref.size == 0:
+        raise AeprocError("no jump times to stack on (jumps is empty)")
+    return ref
+
+
+_COMMON_DOC = """\
+    quantiles : sequence of float
+        Quantile levels summarised per point (in [0, 1]).
+    n_boot : int
+        Bootstrap resamples of the epochs (0: no band).
+    ci : float
+        Level of the bootstrap band and of :meth:`Stack.null_band`.
+    n_null : int
+        Null realisations (0: no null stack).
+    null_exclusion : float
+        Distance (axis units) around real jumps where null epochs may not be placed.
+    rng : numpy.random.Generator or int or None
+        Source of randomness for the bootstrap and the null.
+"""
+
+
+def _common_doc(func):
+    """Put the shared parameter text where the docstring says ``<common>``."""
+    func.__doc__ = func.__doc__.replace("    <common>\n", _COMMON_DOC + "\n")
+    return func
+
+
+@_common_doc
+def stack_events(
+    positions: np.ndarray,
+    references: np.ndarray,
+    *,
+    before: float,
+    after: float,
+    bins: int | np.ndarray = 40,
+    span: tuple[float, float],
+    weights: np.ndarray | None = None,
+    name: str = "events",
+    unit: str = "events per bin",
+    axis_unit: str = "s",
+    quantiles: Sequence[float] = (0.25, 0.75),
+    n_boot: int = 1000,
+    ci: float = 0.95,
+    n_null: int = 1000,
+    null_exclusion: float = 0.0,
+    rng: np.random.Generator | int | None = None,
+) -> Stack:
+    """Stack event counts (or weight sums) per bin around reference positions.
+
+    Parameters
+    ----------
+    positions : array_like, shape (n_events,)
+        Event positions (s or m since the record start).
+    references : array_like, shape (n_epochs,)
+        Jump positions, same origin and unit.
+    before, after : float
+        Window ``[-before, +after]`` around each reference (axis units, > 0 in sum).
+    bins : int or array_like
+        Number of equal bins over the window, or increasing relative edges.
+    span : (start, end)
+        Record span of the catalog (axis units).
+    weights : array_like, optional
+        Per-event values to sum per bin (counts when None).
+    name, unit, axis_unit : str
+        Labels stored on the Stack.
+    <common>
+    Returns
+    -------
+    Stack
+
+    Examples
+    --------
+    >>> s = stack_events([0.9, 1.9, 2.95], [1.0, 2.0, 3.0], before=0.5, after=0.5, bins=2,
+    ...                  span=(0.0, 4.0), n_boot=0, n_null=0)
+    >>> s.mean.tolist(), s.n_epochs.tolist()
+    ([1.0, 0.0], [3, 3])
+    """
+    span = (float(span[0]), float(span[1]))
+    ref = _refs(references)
+    pos = finite_array("event positions", positions, ndim=1)
+    if weights is not None:
+        weights = finite_array("weights", weights, ndim=1)
+        if weights.shape != pos.shape:
+            raise AeprocError(f"weights has shape {weights.shape}, positions {pos.shape}")
+    if np.ndim(bins) == 0:
+        nb = positive_int("bins", bins)
+        edges = np.linspace(-float(before), float(after), nb + 1)
+        before, after = _window(before, after, span, name, axis_unit)
+    else:
+        edges = finite_array("bins", bins, ndim=1)
+        if edges.size < 2 or np.any(np.diff(edges) <= 0):
+            raise AeprocError(f"bins edges must be ≥ 2 increasing values, got {edges!r}")
+        _window(-edges[0], edges[-1], span, name, axis_unit)
+    if pos.size == 0:
+        warnings.warn(f"{name}: the catalog is empty; the stack is all zeros", stacklevel=2)
+    valid = (span[0] - edges[0], span[1] - edges[-1])
+    return _build(
+        lambda r: event_epochs(pos, r, edges=edges, span=span, weights=weights), ref,
+        axis=0.5 * (edges[1:] + edges[:-1]), edges=edges, valid=valid, name=name, unit=unit,
+        axis_unit=axis_unit, kind="events", quantile_levels=quantiles, n_boot=n_boot, ci=ci,
+        n_null=n_null, null_exclusion=null_exclusion, rng=np.random.default_rng(rng),
+        settings={"before": float(-edges[0]), "after": float(edges[-1]),
+                  "n_bins": int(edges.size - 1), "span": list(span),
+                  "weighted": weights is not None, "n_events": int(pos.size)},
+    )
+
+
+@_common_doc
+def stack_trace(
+    x: np.ndarray,
+    references: np.ndarray,
+    *,
+    x0: float,
+    dx: float,
+    before: float,
+    after: float,
+    step: float | None = None,
+    baseline: Literal["none", "onset"] = "none",
+    name: str = "trace",
+    unit: str = "",
+    axis_unit: str = "s",
+    quantiles: Sequence[float] = (0.25, 0.75),
+    n_boot: int = 1000,
+    ci: float = 0.95,
+    n_null: int = 1000,
+    null_exclusion: float = 0.0,
+    rng: np.random.Generator | int | None = None,
+) -> Stack:
+    """Stack a uniformly sampled series around reference positions.
+
+    Parameters
+    ----------
+    x : array_like, shape (n_samples,)
+        Series; sample k at ``x0 + k * dx`` (axis units).
+    references : array_like, shape (n_epochs,)
+    x0, dx : float
+        First-sample position and sample spacing (s, or m when aligned on displacement).
+    before, after : float
+        Window ``[-before, +after]`` (axis units).
+    step : float, optional
+        Grid spacing of the common relative axis; default ``dx`` (one point per
+        sample: no smoothing). The grid always contains 0.
+    baseline : {"none", "onset"}
+        ``"onset"`` subtracts each epoch's value at relative 0 (stacks the change
+        across the jump; the stack stays linear).
+    name, unit, axis_unit : str
+        Labels stored on the Stack.
+    <common>
+    Returns
+    -------
+    Stack
+
+    Examples
+    --------
+    >>> s = stack_trace([0., 1, 2, 3, 4, 5], [2.0, 3.0], x0=0, dx=1, before=1, after=1,
+    ...                 n_boot=0, n_null=0)
+    >>> s.axis.tolist(), s.mean.tolist()
+    ([-1.0, 0.0, 1.0], [1.5, 2.5, 3.5])
+    """
+    choice("baseline", baseline, ("none", "onset"))
+    y = finite_array(f"trace {name}", x, ndim=1)
+    if y.size < 2:
+        raise AeprocError(f"trace {name} has {y.size} samples; need at least 2 to stack")
+    dx = positive("dx", dx)
+    step = dx if step is None else positive("step", step)
+    ref = _refs(references)
+    span = (float(x0), float(x0) + (y.size - 1) * dx)
+    before, after = _window(before, after, span, f"trace {name}", axis_unit)
+    k0, k1 = math.floor(before / step + 1e-9), math.floor(after / step + 1e-9)
+    grid = np.arange(-k0, k1 + 1) * step
+
+    def epochs_of(r: np.ndarray) -> np.ndarray:
+        e = trace_epochs(y, r, x0=span[0], dx=dx, grid=grid)
+        if baseline == "onset":
+            e = e - trace_epochs(y, r, x0=span[0], dx=dx, grid=np.zeros(1))
+        return e
+
+    return _build(
+        epochs_of, ref, axis=grid, edges=None, valid=(span[0] + k0 * step, span[1] - k1 * step),
+        name=name, unit=unit, axis_unit=axis_unit, kind="trace", quantile_levels=quantiles,
+        n_boot=n_boot, ci=ci, n_null=n_null, null_exclusion=null_exclusion,
+        rng=np.random.default_rng(rng),
+        settings={"before": before, "after": after, "step": step, "baseline": baseline,
+                  "dx": dx, "span": list(span)},
+    )
+
+
+# --------------------------------------------------------------------------------------
+# adapter layer: Traces, catalogs and jump tables
+# --------------------------------------------------------------------------------------
+
+
+def _scale(align: str, rate: float | None) -> tuple[float, str]:
+    choice("align", align, ("time", "displacement"))
+    if align == "time":
+        return 1.0, "s"
+    if rate is None:
+        raise AeprocError(
+            "align='displacement' needs displacement_rate_m_per_s (the shear rate, m/s)"
+        )
+    return positive("displacement_rate_m_per_s", rate), "m"
+
+
+def _ns(obj: Any, what: str) -> np.ndarray | None:
+    """int64 ns since the epoch of a jump table / catalog / array, or None if given as floats."""
+    import pandas as pd
+
+    if isinstance(obj, pd.DataFrame):
+        if "onset_ns" not in obj.columns:
+            raise AeprocError(f"{what} has no 'onset_ns' column; columns are {list(obj.columns)}")
+        return obj["onset_ns"].to_numpy(dtype=np.int64)
+    arr = np.asarray(obj)
+    if arr.dtype.kind in "iu":
+        return arr.astype(np.int64)
+    if arr.dtype.kind == "M":
+        return arr.astype("datetime64[ns]").astype(np.int64)
+    return None
+
+
+def _span_ns(span: Any) -> tuple[int, int] | None:
+    from obspy import Trace
+
+    if isinstance(span, Trace):
+        return int(span.stats.starttime.ns), int(span.stats.endtime.ns)
+    if span is not None and all(isinstance(v, (int, np.integer)) for v in span):
+        return int(span[0]), int(span[1])
+    return None
+
+
+@_common_doc
+def stack(
+    data: Trace | pd.DataFrame,
+    jumps: pd.DataFrame | np.ndarray,
+    *,
+    before: float,
+    after: float,
+    align: Align = "time",
+    displacement_rate_m_per_s: float | None = None,
+    quantity: Literal["counts", "sum"] = "counts",
+    column: str = "signal_strength_Vs",
+    span: Trace | tuple[int, int] | tuple[float, float] | None = None,
+    bins: int | np.ndarray = 40,
+    step: float | None = None,
+    baseline: Literal["none", "onset"] = "none",
+    name: str | None = None,
+    quantiles: Sequence[float] = (0.25, 0.75),
+    n_boot: int = 1000,
+    ci: float = 0.95,
+    n_null: int = 1000,
+    null_exclusion: float = 0.0,
+    rng: np.random.Generator | int | None = None,
+) -> Stack:
+    """Superposed-epoch stack of a trace or a catalog around stress jumps.
+
+    Parameters
+    ----------
+    data : obspy.Trace or pandas.DataFrame
+        A continuous quantity (stress in Pa, an RMS envelope in V, ...) or an
+        event catalog with ``onset_ns`` (and ``column`` when ``quantity="sum"``).
+    jumps : DataFrame or array_like
+        Jump table of :func:`aeproc.jumps.find` (its ``onset_ns``), or int64 ns
+        since the epoch, or float seconds in the origin of ``span``.
+    before, after : float
+        Window ``[-before, +after]`` in s (``align="time"``) or m (``"displacement"``).
+    align : {"time", "displacement"}
+        Relative axis; displacement = ``displacement_rate_m_per_s`` × time.
+    displacement_rate_m_per_s : float, optional
+        Shear rate, required for ``align="displacement"``.
+    quantity : {"counts", "sum"}
+        For catalogs: events per bin, or the sum of ``column`` per bin.
+    column : str
+        Catalog column summed for ``quantity="sum"`` (default the V·s "energy").
+    span : Trace or (start, end), optional
+        Record span of a catalog: the Trace it was detected on, int64 ns, or float
+        seconds. Required for catalogs; for a Trace ``data`` its own span is used.
+    bins : int or array_like
+        Event stacks: number of bins over the window, or relative edges (axis units).
+    step : float, optional
+        Trace stacks: grid spacing (axis units); default one sample.
+    baseline : {"none", "onset"}
+        Trace stacks: subtract each epoch's value at the jump.
+    name : str, optional
+        Stack name; default from the trace id or the quantity.
+    <common>
+    Returns
+    -------
+    Stack
+        Axis relative to the jumps, in s or m.
+
+    Notes
+    -----
+    Times are converted to seconds since the record start from exact int64
+    nanoseconds (one integer subtraction, then one division), so MHz sample
+    timing is kept.
+    """
+    import pandas as pd
+    from obspy import Trace
+
+    scale, axis_unit = _scale(align, displacement_rate_m_per_s)
+    ref_ns = _ns(jumps, "jumps")
+    common = {"quantiles": quantiles, "n_boot": n_boot, "ci": ci, "n_null": n_null,
+              "null_exclusion": null_exclusion, "rng": rng, "axis_unit": axis_unit}
+    settings = {"align": align, "displacement_rate_m_per_s": displacement_rate_m_per_s}
+    if isinstance(data, Trace):
+        t0 = int(data.stats.starttime.ns)
+        # int64 ns: exact difference first; floats: seconds since the trace start
+        ref = ((ref_ns - t0) / 1e9 if ref_ns is not None else np.asarray(jumps, float)) * scale
+        unit = str(data.stats.get("aeproc", {}).get("unit", ""))
+        s = stack_trace(data.data, ref, x0=0.0, dx=data.stats.delta * scale, before=before,
+                        after=after, step=step, baseline=baseline,
+                        name=name or data.id, unit=unit, **common)
+    elif isinstance(data, pd.DataFrame):
+        choice("quantity", quantity, ("counts", "sum"))
+        sp_ns = _span_ns(span)
+        ev_ns = _ns(data, "catalog")
+        if sp_ns is not None:
+            if ref_ns is None:
+                raise AeprocError("span is in ns: give jumps as a jump table or int64 ns")
+            ref = (ref_ns - sp_ns[0]) / 1e9 * scale
+            pos = (ev_ns - sp_ns[0]) / 1e9 * scale
+            sp = (0.0, (sp_ns[1] - sp_ns[0]) / 1e9 * scale)
+        elif span is not None:
+            if ref_ns is not None:
+                raise AeprocError("span is in float seconds: give jumps as float seconds too")
+            ref = np.asarray(jumps, dtype=float) * scale
+            pos = data["onset_s"].to_numpy(dtype=float) * scale
+            sp = (float(span[0]) * scale, float(span[1]) * scale)
+        else:
+            raise AeprocError("stacking a catalog needs span= (the record's Trace or start/end)")
+        weights = None
+        unit = "events per bin"
+        if quantity == "sum":
+            if column not in data.columns:
+                raise AeprocError(f"catalog has no column {column!r} to sum; columns are "
+                                  f"{list(data.columns)}")
+            weights = data[column].to_numpy(dtype=float)
+            unit = f"{_unit_of(column)} per bin"
+        s = stack_events(pos, ref, before=before, after=after, bins=bins, span=sp,
+                         weights=weights, name=name or quantity, unit=unit, **common)
+        settings |= {"quantity": quantity, "column": column if quantity == "sum" else None}
+    else:
+        raise AeprocError(f"data must be an obspy Trace or a catalog DataFrame, got "
+                          f"{type(data).__name__}")
+    return dataclasses.replace(s, settings={**s.settings, **settings})
+
+
+def _unit_of(column: str) -> str:
+    units = {"Vs": "V s", "V2s": "V^2 s", "V": "V", "s": "s", "Pa": "Pa", "N": "N", "J": "J"}
+    return units.get(column.rsplit("_", 1)[-1], "")
+
+
+# --------------------------------------------------------------------------------------
+# coincidence statistic (Sect. 4.2.3)
+# --------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Coincidence:
+    """Fraction of events within a tolerance of a jump, against its null value.
+
+    Attributes
+    ----------
+    tolerance : float
+        Half-width of the coincidence window (axis units, e.g. 5e-6 m = 0.005 mm).
+    unit : str
+        ``"m"`` or ``"s"``.
+    n_events, n_jumps, n_coincident : int
+        Events, jumps, and events with a jump within ``tolerance``.
+    fraction : float
+        ``n_coincident / n_events``.
+    jump_fraction : float
+        Fraction of jumps with at least one event within ``tolerance``.
+    null_fraction : float
+        Analytic null: the fraction of the span covered by the union of the
+        ``± tolerance`` windows, i.e. the probability that an event placed
+        uniformly over the span coincides with a jump.
+    p_value : float
+        Binomial tail ``P(K ≥ n_coincident)``, K ~ Bin(n_events, null_fraction).
+    null_sim_mean, null_sim_std : float
+        Mean and spread of the fraction for ``n_sim`` uniformly placed catalogs.
+    p_value_sim : float
+        ``(1 + #(sim ≥ observed)) / (1 + n_sim)``.
+    n_sim : int
+    """
+
+    tolerance: float
+    unit: str
+    n_events: int
+    n_jumps: int
+    n_coincident: int
+    fraction: float
+    jump_fraction: float
+    null_fraction: float
+    p_value: float
+    null_sim_mean: float
+    null_sim_std: float
+    p_value_sim: float
+    n_sim: int
+
+
+def coincidence_arrays(
+    positions: np.ndarray,
+    references: np.ndarray,
+    *,
+    tolerance: float,
+    span: tuple[float, float],
+    unit: str = "m",
+    n_sim: int = 1000,
+    rng: np.random.Generator | int | None = None,
+) -> Coincidence:
+    """Coincidence statistic of events with jumps, on arrays (see :func:`coincidence`).
+
+    Examples
+    --------
+    >>> c = coincidence_arrays([1.0, 1.001, 5.0], [1.0, 3.0], tolerance=0.01, span=(0, 10),
+    ...                        n_sim=0)
+    >>> c.n_coincident, round(c.null_fraction, 6)
+    (2, 0.004)
+    """
+    from scipy.stats import binom
+
+    tol = positive("tolerance", tolerance)
+    n_sim = positive_int("n_sim", n_sim, minimum=0)
+    ref = np.sort(_refs(references))
+    pos = finite_array("event positions", positions, ndim=1)
+    lo, hi = float(span[0]), float(span[1])
+    if not hi > lo:
+        raise AeprocError(f"span must have end > start, got {span!r}")
+
+    def near(p: np.ndarray) -> np.ndarray:
+        k = np.searchsorted(ref, p)
+        left = np.abs(p - ref[np.maximum(k - 1, 0)])
+        right = np.abs(ref[np.minimum(k, ref.size - 1)] - p)
+        return np.minimum(left, right) <= tol
+
+    hit = near(pos)
+    k = int(hit.sum())
+    n = int(pos.size)
+    if n:
+        srt = np.sort(pos)
+        j = np.searchsorted(srt, ref - tol, side="left")
+        jump_frac = float(np.mean((j < n) & (srt[np.minimum(j, n - 1)] <= ref + tol)))
+    else:
+        jump_frac = 0.0
+    a, b = _merged(ref, tol, lo, hi)
+    p0 = float(np.sum(b - a) / (hi - lo))
+    frac = k / n if n else math.nan
+    p_an = float(binom.sf(k - 1, n, p0)) if n else math.nan
+    sm = ss = ps = math.nan
+    if n_sim and n:
+        r = np.random.default_rng(rng)
+        sims = np.empty(n_sim)
+        rows = max(1, _CHUNK // n)
+        for i in range(0, n_sim, rows):
+            m = min(rows, n_sim - i)
+            sims[i : i + m] = near(r.uniform(lo, hi, size=(m, n)).ravel()).reshape(m, n).mean(1)
+        sm, ss = float(sims.mean()), float(sims.std(ddof=1)) if n_sim > 1 else math.nan
+        ps = float((1 + np.sum(sims >= frac)) / (1 + n_sim))
+    return Coincidence(tolerance=tol, unit=unit, n_events=n, n_jumps=int(ref.size),
+                       n_coincident=k, fraction=frac, jump_fraction=jump_frac, null_fraction=p0,
+                       p_value=p_an, null_sim_mean=sm, null_sim_std=ss, p_value_sim=ps,
+                       n_sim=n_sim)
+
+
+def coincidence(
+    catalog: pd.DataFrame,
+    jumps: pd.DataFrame,
+    *,
+    tolerance: float = 5e-6,
+    align: Align = "displacement",
+    displacement_rate_m_per_s: float | None = None,
+    span: Trace | tuple[int, int],
+    n_sim: int = 1000,
+    rng: np.random.Generator | int | None = None,
+) -> Coincidence:
+    """Fraction of catalog events within ``tolerance`` of a stress jump (Sect. 4.2.3).
+
+    The paper finds "almost every low-frequency event" within 0.005 mm of a stress
+    release. The null value is what that fraction would be if the events were
+    placed uniformly over the record: analytic (the covered fraction of the span,
+    with a binomial p-value) and by simulation (``n_sim`` catalogs).
+
+    Parameters
+    ----------
+    catalog : DataFrame
+        Events with ``onset_ns``.
+    jumps : DataFrame
+        Jump table with ``onset_ns``.
+    tolerance : float
+        Half-width, in m for ``align="displacement"`` (default 5e-6 m = 0.005 mm),
+        in s for ``align="time"``.
+    align : {"displacement", "time"}
+    displacement_rate_m_per_s : float, optional
+        Required for ``align="displacement"``.
+    span : Trace or (start_ns, end_ns)
+        Record span of the catalog.
+    n_sim : int
+        Simulated uniform catalogs (0: analytic null only).
+    rng : numpy.random.Generator or int or None
+
+    Returns
+    -------
+    Coincidence
+    """
+    scale, unit = _scale(align, displacement_rate_m_per_s)
+    sp = _span_ns(span)
+    if sp is None:
+        raise AeprocError("coincidence needs span= as the record's Trace or (start_ns, end_ns)")
+    ev = _ns(catalog, "catalog")
+    ref = _ns(jumps, "jumps")
+    return coincidence_arrays((ev - sp[0]) / 1e9 * scale, (ref - sp[0]) / 1e9 * scale,
+                              tolerance=tolerance, span=(0.0, (sp[1] - sp[0]) / 1e9 * scale),
+                              unit=unit, n_sim=n_sim, rng=rng)
+
+
+# --------------------------------------------------------------------------------------
+# persistence
+# --------------------------------------------------------------------------------------
+
+_ARRAYS = ("axis", "edges", "epochs", "references", "mean", "median", "quantiles", "n_epochs",
+           "ci_low", "ci_high", "null")
+
+
+def save_stacks(stacks: Mapping[str, Stack] | Sequence[Stack] | Stack, path: str | Path) -> Path:
+    """Write stacks to HDF5 (``.h5``/``.hdf5``) or CSV (``.csv``), atomically.
+
+    HDF5: one group ``stacks/<name>/`` per stack holding every array as a dataset
+    (``axis`` with a ``unit`` attribute, ``mean`` etc. with the value unit), the
+    group attributes ``unit``, ``axis_unit``, ``kind``, ``ci``,
+    ``quantile_levels`` and ``settings`` (JSON), and the file attribute
+    ``aeproc_version``. CSV: the tidy table of :meth:`Stack.to_frame` for all
+    stacks (column ``stack`` names each), summaries only.
+
+    Returns
+    -------
+    Path
+        The written file.
+    """
+    items = _as_list(stacks)
+    path = Path(path)
+    ext = path.suffix.lower()
+    choice("stack file extension", ext, (".h5", ".hdf5", ".csv"))
+    if ext == ".csv":
+        import pandas as pd
+
+        frame = pd.concat([s.to_frame() for s in items], ignore_index=True)
+        with atomic_path(path) as tmp:
+            frame.to_csv(tmp, index=False)
+        return path
+    import h5py
+
+    with atomic_path(path) as tmp, h5py.File(tmp, "w") as f:
+        f.attrs["aeproc_version"] = __version__
+        root = f.create_group("stacks")
+        root.attrs["description"] = "superposed-epoch stacks around stress jumps (aeproc.stacking)"
+        for s in items:
+            g = root.create_group(s.name)
+            for key in ("name", "unit", "axis_unit", "kind"):
+                g.attrs[key] = getattr(s, key)
+            g.attrs["ci"] = s.ci
+            g.attrs["quantile_levels"] = np.asarray(s.quantile_levels, dtype=float)
+            g.attrs["settings"] = json.dumps(s.settings, default=str)
+            for key in _ARRAYS:
+                value = getattr(s, key)
+                if value is None:
+                    continue
+                d = g.create_dataset(key, data=value, compression="gzip" if value.size > 1e4
+                                     else None)
+                d.attrs["unit"] = (s.axis_unit if key in ("axis", "edges", "references")
+                                   else "1" if key == "n_epochs" else s.unit)
+    return path
+
+
+def load_stacks(path: str | Path) -> dict[str, Stack]:
+    """Read the stacks written by :func:`save_stacks` to HDF5, keyed by name."""
+    import h5py
+
+    out = {}
+    with h5py.File(path, "r") as f:
+        if "stacks" not in f:
+            raise AeprocError(f"{path}: no 'stacks' group (groups are {list(f)})")
+        for name, g in f["stacks"].items():
+            arrays = {k: (g[k][()] if k in g else None) for k in _ARRAYS}
+            out[name] = Stack(
+                **arrays, name=str(g.attrs["name"]), unit=str(g.attrs["unit"]),
+                axis_unit=str(g.attrs["axis_unit"]), kind=str(g.attrs["kind"]),
+                ci=float(g.attrs["ci"]),
+                quantile_levels=tuple(float(q) for q in g.attrs["quantile_levels"]),
+                settings=json.loads(g.attrs["settings"]),
+            )
+    return out
+
+
+def _as_list(stacks: Mapping[str, Stack] | Sequence[Stack] | Stack) -> list[Stack]:
+    if isinstance(stacks, Stack):
+        return [stacks]
+    items = list(stacks.values()) if isinstance(stacks, Mapping) else list(stacks)
+    if not items:
+        raise AeprocError("no stacks to save")
+    names = [s.name for s in items]
+    if len(set(names)) != len(names):
+        raise AeprocError(f"stack names must be unique, got {names}")
+    return items
