@@ -157,7 +157,7 @@ class Sensor:
         if not p[2] > 0:
             raise ValueError(
                 f"r0 (position_m[2], the sensor's distance from the plane) must be > 0 m, "
-                f"got {p[2]!r}"
+                f"got {float(p[2])!r}"
             )
         object.__setattr__(self, "position_m", tuple(float(v) for v in p))
         if self.cone_half_angle_rad is not None:
@@ -265,7 +265,7 @@ def apply(events: np.ndarray, plane: ShearPlane, sensor: Sensor) -> tuple[np.nda
                          f"missing {', '.join(missing)}")
     e0 = finite_array("events['energy']", events["energy"], ndim=1)
     if np.any(e0 < 0):
-        raise ValueError(f"events['energy'] must be ≥ 0, got {e0[e0 < 0][0]!r}")
+        raise ValueError(f"events['energy'] must be ≥ 0, got {float(e0[e0 < 0][0])!r}")
     xyz = plane.positions_m(events["ix"], events["iy"])
     received = spreading_factor(xyz, sensor) * e0
     detected = in_cone(xyz, sensor) & (received >= sensor.threshold)
@@ -421,7 +421,7 @@ def _source_ccdf(source: Any) -> tuple[Callable | None, np.ndarray | None]:
     if e.size == 0:
         raise ValueError("source_energy must hold at least one energy, got an empty array")
     if np.any(e < 0):
-        raise ValueError(f"source_energy must be ≥ 0, got {e[e < 0][0]!r}")
+        raise ValueError(f"source_energy must be ≥ 0, got {float(e[e < 0][0])!r}")
     return None, np.sort(e)
 
 
