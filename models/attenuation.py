@@ -43,8 +43,8 @@ __all__ = [
 Geometry = Literal["lattice", "continuous"]
 Given = Literal["detected", "cone", "all"]
 
-# Elements of an (n_x × n_sources) block evaluated at once: bounds memory to ~64 MB of float64.
-_BLOCK = 8_000_000
+# Elements of an (n_x × n_sources) block evaluated at once: ~16 MB per float64 temporary.
+_BLOCK = 2_000_000
 
 
 @dataclass(frozen=True)
@@ -514,7 +514,8 @@ def predicted_received_distribution(
         by Gauss–Legendre quadrature over the foot-point distance ρ with weight the arc length
         of the circle inside the region (``n_quad`` nodes per panel, panels split at the
         rectangle's edge and corner distances, the cone radius and geometrically towards
-        ρ = 0). Supports a cone about the plane normal only.
+        ρ = 0, each panel mapped by a smoothstep so the arc length's square-root kinks at
+        the panel ends do not slow convergence). Supports a cone about the plane normal only.
     sites : (ix, iy) or None
         Occupied lattice sites for ``"lattice"``; all ``n_side²`` by default.
     n_quad : int
@@ -600,9 +601,12 @@ def _continuous_callable_joint(ccdf: Callable, plane: ShearPlane, sensor: Sensor
         first = pts[1] if len(pts) > 1 else cap
         geo = first * 2.0 ** -np.arange(1, 40)  # resolve a source ccdf decaying fast in ρ
         pts = sorted({*pts, *geo[geo > first * 1e-12]})
-        a, b = np.array(pts[:-1]), np.array(pts[1:])
-        rho = (0.5 * (b - a))[:, None] * t + (0.5 * (a + b))[:, None]
-        wt = (0.5 * (b - a))[:, None] * w
+        a, b = np.array(pts[:-1])[:, None], np.array(pts[1:])[:, None]
+        # ρ = a + (b − a)(3s² − 2s³): the arc length has √ kinks at the panel ends (edges,
+        # corners); this map makes them smooth in s, so Gauss–Legendre converges spectrally.
+        s = 0.5 * (t + 1.0)
+        rho = a + (b - a) * s * s * (3.0 - 2.0 * s)
+        wt = (b - a) * 6.0 * s * (1.0 - s) * 0.5 * w
         arc = _signed_sum(_quadrant_arc, edges, rho)
         return rho.ravel(), (wt * arc).ravel() / plane.area_m2
 

@@ -176,8 +176,8 @@ def test_callable_quadrature_matches_closed_form_for_exponential_source():
     x = np.geomspace(1e-3, 20, 40)
     ref = (np.pi * R0**2 * mu / (x * AREA)) * np.exp(-x / mu) * (
         -np.expm1(-x * rho_c**2 / (R0**2 * mu)))
-    # 1e-10: 32-node Gauss–Legendre on smooth panels converges far beyond this
-    np.testing.assert_allclose(pred._joint(x, True, False), ref, rtol=1e-10)
+    # 1e-12: smoothstep-mapped 32-node Gauss–Legendre is converged to round-off (benchmark)
+    np.testing.assert_allclose(pred._joint(x, True, False), ref, rtol=1e-12)
     assert pred.cone_fraction == pytest.approx(np.pi * rho_c**2 / AREA, rel=1e-12)
 
 
