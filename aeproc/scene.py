@@ -51,7 +51,6 @@ the key names)::
     [structures]
     strong = "force_chain"            # structure excited by strong-fiber events
     weak = "tetrahedron"              # ... and by weak-fiber events
-    force_chain_particles = 8
 
     [excitation]
     collision_fraction = 0.5          # share of events excited by a collision (rest: friction)
@@ -89,7 +88,9 @@ the key names)::
     coupling = 1e-3                   # sensor / grain motion for an event at distance r0
     noise_rms_V = 2e-4
     threshold_V = 2e-3                # detection threshold (truth V·s uses its hit window)
+    hdt_s = 2e-4                      # hit definition time of that hit window
     cone_half_angle_deg = 0.0         # 0: no detection cone
+    lsb_V = 0.0                       # ADC step (V); 0: no quantisation (any role)
 
     [precursor]                       # optional: extra weak events before strong events
     window_s = 0.3
@@ -389,16 +390,19 @@ class EventListSpec:
 
 @dataclass(frozen=True)
 class StructureSpec:
-    """Which grain structure each fiber class excites."""
+    """Which grain structure each fiber class excites.
+
+    Both are the paper presets of ``models.structures`` (tetrahedron of Fig. 1; the
+    8-particle zig-zag force chain of Fig. 2) built with the scene's grain radius,
+    material and normal stress.
+    """
 
     strong: Literal["tetrahedron", "force_chain"] = "force_chain"
     weak: Literal["tetrahedron", "force_chain"] = "tetrahedron"
-    force_chain_particles: int = 8
 
     FIELDS: ClassVar[_FieldMap] = {
         "strong": (_choice(STRUCTURES), "force_chain"),
         "weak": (_choice(STRUCTURES), "tetrahedron"),
-        "force_chain_particles": (_int(3), 8),
     }
 
     def for_class(self, fiber_class: str) -> str:
@@ -475,12 +479,14 @@ class SensorSpec:
     coupling: float = 1e-3
     noise_rms_V: float = 1e-4
     threshold_V: float = 1e-3
+    hdt_s: float = 2e-4
     cone_half_angle_deg: float = 0.0
+    lsb_V: float = 0.0
     calibration_N_per_V: float = 200.0
 
     _AE_KEYS: ClassVar[tuple[str, ...]] = (
         "position_m", "quantity", "sensitivity", "preamp_gain_dB", "band_Hz", "coupling",
-        "threshold_V", "cone_half_angle_deg",
+        "threshold_V", "hdt_s", "cone_half_angle_deg",
     )
     FIELDS: ClassVar[_FieldMap] = {
         "name": (_name, _REQUIRED),
@@ -494,7 +500,9 @@ class SensorSpec:
         "coupling": (_pos, 1e-3),
         "noise_rms_V": (_nonneg, 1e-4),
         "threshold_V": (_pos, 1e-3),
+        "hdt_s": (_pos, 2e-4),
         "cone_half_angle_deg": (_range(0.0, 90.0, "left"), 0.0),
+        "lsb_V": (_nonneg, 0.0),
         "calibration_N_per_V": (_pos, 200.0),
     }
 
