@@ -1,0 +1,197 @@
+"""Plain arrays: CSV/text columns and NumPy ``.npy`` files, with a rate you give.
+
+These formats store samples only, so the sampling rate (and, if known, the start time)
+come from the caller or the experiment file. One column (CSV) or one column of a 2-D
+array of shape ``(n_samples, n_channels)`` (``.npy``) becomes one Trace.
+
+- CSV: comma, semicolon, tab or whitespace separated; an optional header row gives the
+  channel names; ``#`` starts a comment. Samples as float64.
+- ``.npy``: loaded without pickle; the stored dtype is kept (float32 stays float32).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import os
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from aeproc._util import atomic_path
+from aeproc.errors import AeprocError, FormatError
+from aeproc.io._common import aeproc_meta, common_sampling_rate, existing_file, finalize
+
+if TYPE_CHECKING:  # pragma: no cover
+    from obspy import Stream, UTCDateTime
+
+__all__ = ["read_csv", "read_npy", "write_csv", "write_npy"]
+
+
+def _rate(sampling_rate_Hz: Any, path: Any) -> float:
+    if sampling_rate_Hz is None:
+        raise AeprocError(f"{path}: sampling_rate_Hz is required for CSV/.npy files (they do "
+                          "not store a rate); pass sampling_rate_Hz=... or set it in the "
+                          "experiment file")
+    try:
+        fs = float(sampling_rate_Hz)
+    except (TypeError, ValueError):
+        fs = float("nan")
+    if not (np.isfinite(fs) and fs > 0):
+        raise AeprocError(f"{path}: sampling_rate_Hz must be finite and > 0 Hz, "
+                          f"got {sampling_rate_Hz!r}")
+    return fs
+
+
+def _stream(columns: list[np.ndarray], names: list[str], *, fs: float, starttime: Any,
+            unit: str, path: Any) -> Stream:
+    from obspy import Stream, Trace, UTCDateTime
+
+    t0 = UTCDateTime(0) if starttime is None else UTCDateTime(starttime)
+    traces = []
+    for name, col in zip(names, columns, strict=True):
+        if col.size == 0:
+            raise FormatError(f"{path}: column {name!r} holds no samples")
+        traces.append(Trace(data=np.ascontiguousarray(col), header={
+            "channel": name, "sampling_rate": fs, "starttime": t0,
+            "aeproc": aeproc_meta(unit=unit, source=str(path))}))
+    return finalize(Stream(traces), source=path)
+
+
+def read_csv(
+    path: str | os.PathLike[str],
+    *,
+    sampling_rate_Hz: float | None = None,
+    starttime: UTCDateTime | str | None = None,
+    columns: list[str] | None = None,
+    unit: str = "V",
+) -> Stream:
+    """Read numeric columns of a CSV/text file into Traces.
+
+    Parameters
+    ----------
+    path : path-like
+        The text file. A first row that is not numeric is taken as channel names.
+    sampling_rate_Hz : float
+        Sampling rate of every column (required).
+    starttime : obspy.UTCDateTime or ISO str, optional
+        Time of the first sample (default 1970-01-01, i.e. relative times).
+    columns : list of str, optional
+        Read only these columns (by header name, or ``"0"``, ``"1"``, … without a header).
+    unit : str
+        Unit of the samples (``stats.aeproc.unit``), default ``"V"``.
+
+    Returns
+    -------
+    obspy.Stream
+        One float64 Trace per column; its channel code is the column name.
+    """
+    p = existing_file(path, what="CSV file")
+    fs = _rate(sampling_rate_Hz, p)
+    text = p.read_text(encoding="utf-8", errors="replace")
+    lines = [ln for ln in text.splitlines() if ln.strip() and not ln.lstrip().startswith("#")]
+    if not lines:
+        raise FormatError(f"{p}: no data rows (the file holds only blank or comment lines)")
+    try:
+        delim: str | None = csv.Sniffer().sniff(lines[0], delimiters=",;\t ").delimiter
+    except csv.Error:
+        delim = ","
+    if delim == " ":
+        delim = None  # any run of whitespace
+
+    def split(line: str) -> list[str]:
+        return [c.strip() for c in line.split(delim) if c.strip() != ""]
+
+    first = split(lines[0])
+    try:
+        [float(c) for c in first]
+        header = None
+    except ValueError:
+        header = first
+        lines = lines[1:]
+    if not lines:
+        raise FormatError(f"{p}: a header row but no data rows")
+    width = len(header) if header is not None else len(first)
+    names = header if header is not None else [str(i) for i in range(width)]
+    try:
+        arr = np.loadtxt(io.StringIO("\n".join(lines)), delimiter=delim, ndmin=2,
+                         dtype=np.float64)
+    except ValueError as exc:
+        raise FormatError(f"{p}: cannot parse the data rows, the file is ragged, truncated "
+                          f"or holds non-numbers ({exc})") from None
+    if arr.shape[1] != width:
+        raise FormatError(f"{p}: {arr.shape[1]} data columns but {width} header names")
+    keep = list(range(width))
+    if columns is not None:
+        missing = [c for c in columns if c not in names]
+        if missing:
+            raise AeprocError(f"{p}: columns {missing} not found; the file has: "
+                              f"{', '.join(names)}")
+        keep = [names.index(c) for c in columns]
+    return _stream([arr[:, k] for k in keep], [names[k] for k in keep], fs=fs,
+                   starttime=starttime, unit=unit, path=p)
+
+
+def read_npy(
+    path: str | os.PathLike[str],
+    *,
+    sampling_rate_Hz: float | None = None,
+    starttime: UTCDateTime | str | None = None,
+    unit: str = "V",
+) -> Stream:
+    """Read a ``.npy`` array (1-D, or 2-D as ``(n_samples, n_channels)``) into Traces.
+
+    Parameters are those of :func:`read_csv`; channel codes are ``"0"``, ``"1"``, ….
+    The stored dtype is kept; the file is loaded with ``allow_pickle=False``.
+    """
+    p = existing_file(path, what=".npy file")
+    fs = _rate(sampling_rate_Hz, p)
+    try:
+        arr = np.load(p, allow_pickle=False)
+    except (ValueError, EOFError, OSError) as exc:
+        raise FormatError(f"{p}: not a readable .npy file, it is truncated or damaged "
+                          f"({exc})") from None
+    if arr.dtype.kind not in "iuf":
+        raise FormatError(f"{p}: dtype {arr.dtype} is not numeric (int, uint or float)")
+    if arr.ndim == 1:
+        arr = arr[:, None]
+    if arr.ndim != 2:
+        raise FormatError(f"{p}: array of shape {arr.shape}; expected (n_samples,) or "
+                          "(n_samples, n_channels)")
+    return _stream([arr[:, k] for k in range(arr.shape[1])],
+                   [str(k) for k in range(arr.shape[1])], fs=fs, starttime=starttime,
+                   unit=unit, path=p)
+
+
+def _columns(stream: Stream) -> np.ndarray:
+    common_sampling_rate(stream, what="a stream written as one array")
+    lengths = {tr.stats.npts for tr in stream}
+    starts = {tr.stats.starttime.ns for tr in stream}
+    if len(lengths) > 1 or len(starts) > 1:
+        raise AeprocError("a stream written as one array needs traces of equal length and "
+                          f"start; got npts {sorted(lengths)} and starts {sorted(starts)} ns")
+    return np.column_stack([tr.data for tr in stream])
+
+
+def write_npy(stream: Stream, path: str | os.PathLike[str]) -> None:
+    """Write equal-length, equal-rate traces as one ``(n_samples, n_traces)`` ``.npy``, atomically.
+
+    The rate and start are not stored (the format has no place for them): keep them, or
+    use :func:`aeproc.io.hdf5.write_stream`, which stores everything.
+    """
+    arr = _columns(stream)
+    with atomic_path(path) as tmp, open(tmp, "wb") as fh:
+        np.save(fh, arr, allow_pickle=False)
+
+
+def write_csv(stream: Stream, path: str | os.PathLike[str]) -> None:
+    """Write equal-length, equal-rate traces as CSV columns (header = channel codes), atomically.
+
+    Samples are written with ``repr`` precision (17 significant digits), so float64
+    values read back bit-identical.
+    """
+    arr = _columns(stream)
+    with atomic_path(path) as tmp:
+        np.savetxt(tmp, arr, delimiter=",", fmt="%.17g",
+                   header=",".join(tr.stats.channel or str(i) for i, tr in enumerate(stream)),
+                   comments="")

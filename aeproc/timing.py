@@ -1,0 +1,187 @@
+"""Sample-exact times at MHz rates, in integer nanoseconds.
+
+A float64 number of seconds since 1970 has a resolution of about 240 ns today, coarser
+than one sample period at 5 MHz (200 ns). aeproc therefore never turns an event time into
+float seconds on its way: a time is the trace start in integer nanoseconds
+(``trace.stats.starttime.ns``) plus a sample index converted with integer arithmetic.
+
+The rule
+--------
+The time of sample ``k`` of a trace sampled at ``fs`` is::
+
+    t_ns(k) = start_ns + round_half_even(k * 1e9 / fs)
+
+evaluated exactly (integer or rational arithmetic on the binary value of ``fs``), each
+sample from the trace start, never by accumulating periods. Consequences:
+
+- When the period is a whole number of nanoseconds (``1e9 / fs`` an integer: 5 MHz →
+  200 ns, 4 MHz → 250 ns, 3.90625 MHz → 256 ns, 2.5 MHz → 400 ns, 1 MHz, 500 kHz, …)
+  every sample time is exact.
+- Otherwise (3 MHz → 333.3… ns) each sample time is the exact time rounded to the nearest
+  nanosecond: error ≤ 0.5 ns, the same for sample 10 and sample 10¹⁰ (no drift).
+- :func:`sample_index` inverts it: ``sample_index(start_ns, t_ns(k), fs) == k`` for every
+  ``k`` as long as the period exceeds 1 ns (``fs`` < 1 GHz).
+
+Examples
+--------
+>>> onset_ns_from(1_000_000_000_000_000_000, 3, fs=5e6)
+1000000000000000600
+>>> sample_index(1_000_000_000_000_000_000, 1000000000000000600, fs=5e6)
+3
+"""
+
+from __future__ import annotations
+
+from fractions import Fraction
+from typing import TYPE_CHECKING, Any, Literal
+
+import numpy as np
+
+from aeproc.errors import AeprocError
+
+if TYPE_CHECKING:  # pragma: no cover
+    from obspy import Trace
+
+__all__ = [
+    "NS_PER_S",
+    "is_whole_ns_period",
+    "ns_to_samples",
+    "onset_ns",
+    "onset_ns_from",
+    "period_ns",
+    "sample_index",
+    "samples_to_ns",
+]
+
+NS_PER_S = 1_000_000_000
+_Rounding = Literal["nearest", "floor", "ceil"]
+
+
+def _rate(fs: Any) -> Fraction:
+    """The exact rational value of a sampling rate (Hz), validated."""
+    try:
+        f = float(fs)
+    except (TypeError, ValueError):
+        raise AeprocError(f"fs must be a number of Hz, got {fs!r}") from None
+    if not (np.isfinite(f) and f > 0):
+        raise AeprocError(f"fs must be finite and > 0 Hz, got {fs!r}")
+    return Fraction(f)
+
+
+def period_ns(fs: float) -> Fraction:
+    """Return the sample period in nanoseconds as an exact fraction.
+
+    Examples
+    --------
+    >>> period_ns(5e6)
+    Fraction(200, 1)
+    >>> period_ns(3e6)
+    Fraction(1000, 3)
+    """
+    return NS_PER_S / _rate(fs)
+
+
+def is_whole_ns_period(fs: float) -> bool:
+    """True when ``1e9 / fs`` is an integer, so that every sample time is exact in ns."""
+    return period_ns(fs).denominator == 1
+
+
+def _div_round(num: Any, den: int, rounding: _Rounding) -> Any:
+    """Integer division of (arrays of) Python/NumPy ints with the given rounding."""
+    q, r = divmod(num, den)
+    if rounding == "floor":
+        return q
+    if rounding == "ceil":
+        return q + (r != 0)
+    # nearest, ties to even
+    twice = 2 * r
+    up = (twice > den) | ((twice == den) & (q % 2 == 1))
+    return q + up
+
+
+def samples_to_ns(n_samples: Any, fs: float, *, rounding: _Rounding = "nearest") -> Any:
+    """Return ``n_samples * 1e9 / fs`` as integer nanoseconds (int or int64 array).
+
+    Exact integer arithmetic on the binary value of ``fs``; ``rounding`` says how a
+    result that is not a whole nanosecond is rounded (``"nearest"``: half to even).
+    """
+    rate = _rate(fs)
+    p, q = rate.numerator, rate.denominator  # fs = p / q exactly
+    scalar = np.ndim(n_samples) == 0
+    if scalar:
+        k = int(n_samples)
+        return int(_div_round(k * NS_PER_S * q, p, rounding))
+    k = np.asarray(n_samples)
+    if k.dtype.kind not in "iu":
+        raise AeprocError(f"sample indices must be integers, got dtype {k.dtype}")
+    k = k.astype(np.int64)
+    if q == 1 and p < 2**31:
+        # k = a*p + b, so k*1e9/p = a*1e9 + b*1e9/p with b*1e9 < 2**61: no int64 overflow
+        a, b = np.divmod(k, p)
+        return a * NS_PER_S + _div_round(b * NS_PER_S, p, rounding)
+    # non-integer or huge rate: exact Python integers (slower, rare)
+    out = [int(_div_round(int(x) * NS_PER_S * q, p, rounding)) for x in k.ravel()]
+    return np.asarray(out, dtype=np.int64).reshape(k.shape)
+
+
+def ns_to_samples(duration_ns: Any, fs: float, *, rounding: _Rounding = "nearest") -> Any:
+    """Return ``duration_ns * fs / 1e9`` as a whole number of samples (int or int64 array)."""
+    rate = _rate(fs)
+    p, q = rate.numerator, rate.denominator
+    if np.ndim(duration_ns) == 0:
+        return int(_div_round(int(duration_ns) * p, NS_PER_S * q, rounding))
+    d = np.asarray(duration_ns)
+    if d.dtype.kind not in "iu":
+        raise AeprocError(f"durations in ns must be integers, got dtype {d.dtype}")
+    d = d.astype(np.int64)
+    if q == 1 and p < 2**31:
+        # d = a*1e9 + b, so d*p/1e9 = a*p + b*p/1e9 with b*p < 2**61: no int64 overflow
+        a, b = np.divmod(d, NS_PER_S)
+        return a * p + _div_round(b * p, NS_PER_S, rounding)
+    out = [int(_div_round(int(x) * p, NS_PER_S * q, rounding)) for x in d.ravel()]
+    return np.asarray(out, dtype=np.int64).reshape(d.shape)
+
+
+def onset_ns_from(start_ns: int, sample_index: Any, *, fs: float) -> Any:
+    """Return ``start_ns + round(sample_index * 1e9 / fs)`` in integer ns (see module rule)."""
+    return start_ns + samples_to_ns(sample_index, fs)
+
+
+def onset_ns(trace: Trace, sample_index: Any) -> Any:
+    """Return the time (int ns since 1970) of sample(s) ``sample_index`` of ``trace``.
+
+    Parameters
+    ----------
+    trace : obspy.Trace
+        Its ``stats.starttime.ns`` and ``stats.sampling_rate`` are used.
+    sample_index : int or array of int
+        Index (or indices) into ``trace.data``.
+
+    Returns
+    -------
+    int or numpy.ndarray of int64
+        Exact when the sample period is a whole number of ns, else within 0.5 ns.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from obspy import Trace, UTCDateTime
+    >>> tr = Trace(np.zeros(10), header={"sampling_rate": 5e6,
+    ...            "starttime": UTCDateTime(ns=1_700_000_000_000_000_100)})
+    >>> onset_ns(tr, 7)
+    1700000000000001500
+    """
+    return onset_ns_from(int(trace.stats.starttime.ns), sample_index, fs=trace.stats.sampling_rate)
+
+
+def sample_index(
+    start_ns: int, time_ns: Any, *, fs: float, rounding: _Rounding = "nearest"
+) -> Any:
+    """Return the sample index at ``time_ns`` of a trace starting at ``start_ns``.
+
+    ``rounding="nearest"`` inverts :func:`onset_ns_from` exactly; ``"ceil"`` gives the
+    first sample at or after ``time_ns``, ``"floor"`` the last sample at or before it.
+    """
+    if np.ndim(time_ns) == 0:
+        return ns_to_samples(int(time_ns) - int(start_ns), fs, rounding=rounding)
+    return ns_to_samples(np.asarray(time_ns, dtype=np.int64) - int(start_ns), fs, rounding=rounding)
