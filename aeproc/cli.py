@@ -36,8 +36,58 @@ def _run_info(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_synth(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("synth", help="synthesize a shear experiment from a scene (TOML or preset)",
+                       description="Synthesize the recording a scene describes: waveforms.h5, "
+                       "truth.h5, sources.h5, experiment.toml and scene.toml in DIR.")
+    p.add_argument("scene", nargs="?", help="scene TOML file or preset name (see --list)")
+    p.add_argument("-o", "--out", metavar="DIR", help="output folder")
+    p.add_argument("--seed", type=int, default=None, help="override the scene's seed")
+    p.add_argument("--compression", choices=("gzip", "lzf"), default=None,
+                   help="lossless HDF5 compression of the waveforms")
+    p.add_argument("--list", action="store_true", help="list the shipped scene presets")
+    p.set_defaults(func=_run_synth)
+
+
+def _run_synth(args: argparse.Namespace) -> int:
+    from aeproc.scene import list_presets, load_scene
+    from aeproc.synth import synth
+
+    if args.list:
+        print("\n".join(list_presets()))
+        return 0
+    if args.scene is None or args.out is None:
+        raise ValueError("give a SCENE (file or preset name) and -o DIR (or --list)")
+    scene = load_scene(args.scene)
+    if args.seed is not None:
+        scene = scene.updated({"scene": {"seed": args.seed}})
+    result = synth(scene, out_dir=args.out, compression=args.compression)
+    print(result.summary())
+    return 0
+
+
+def _cmd_demo(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("demo", help="process the shipped synthetic sample and write the report",
+                       description="The main job in one command: detection, features, spectra, "
+                       "stress jumps, stacks and statistics of the shipped sample, and the HTML "
+                       "report in the output folder.")
+    p.add_argument("-o", "--out", metavar="DIR", default="demo-output",
+                   help="output folder (default: demo-output)")
+    p.add_argument("--progress", action="store_true", help="show a progress bar")
+    p.set_defaults(func=_run_demo)
+
+
+def _run_demo(args: argparse.Namespace) -> int:
+    from aeproc.demo import run
+
+    print(run(args.out, progress=args.progress).text())
+    return 0
+
+
 _COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
     _cmd_info,
+    _cmd_synth,
+    _cmd_demo,
 ]
 
 

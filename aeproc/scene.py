@@ -51,6 +51,7 @@ the key names)::
     [structures]
     strong = "force_chain"            # structure excited by strong-fiber events
     weak = "tetrahedron"              # ... and by weak-fiber events
+    radius_m = 1e-3                   # grains of the structures; 0: material.grain_radius_m
 
     [excitation]
     collision_fraction = 0.5          # share of events excited by a collision (rest: friction)
@@ -393,16 +394,23 @@ class StructureSpec:
     """Which grain structure each fiber class excites.
 
     Both are the paper presets of ``models.structures`` (tetrahedron of Fig. 1; the
-    8-particle zig-zag force chain of Fig. 2) built with the scene's grain radius,
-    material and normal stress.
+    8-particle zig-zag force chain of Fig. 2) built with the scene's material and
+    normal stress and grains of radius ``radius_m`` (0: ``material.grain_radius_m``);
+    the colliding grains have the same radius. Frequencies scale as 1/R.
     """
+
+    def grain_radius_m(self, material: MaterialSpec) -> float:
+        """Radius (m) of the structures' grains."""
+        return self.radius_m if self.radius_m > 0 else material.grain_radius_m
 
     strong: Literal["tetrahedron", "force_chain"] = "force_chain"
     weak: Literal["tetrahedron", "force_chain"] = "tetrahedron"
+    radius_m: float = 0.0
 
     FIELDS: ClassVar[_FieldMap] = {
         "strong": (_choice(STRUCTURES), "force_chain"),
         "weak": (_choice(STRUCTURES), "tetrahedron"),
+        "radius_m": (_nonneg, 0.0),
     }
 
     def for_class(self, fiber_class: str) -> str:
