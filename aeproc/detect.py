@@ -71,16 +71,22 @@ def _aeproc_meta(tr: Trace) -> dict[str, Any]:
 
 def _segments(traces: list[Trace], tid: str) -> list[Trace]:
     """Split masked traces at their gaps; return unmasked segments in time order."""
+    from obspy import Trace as _Trace
+    from obspy import UTCDateTime
+
     segs: list[Trace] = []
     for tr in traces:
-        if isinstance(tr.data, np.ma.MaskedArray) and np.ma.is_masked(tr.data):
-            segs.extend(s for s in tr.split() if s.stats.npts > 0)
-        else:
-            t = tr
-            if isinstance(tr.data, np.ma.MaskedArray):
-                t = tr.copy()
-                t.data = np.asarray(tr.data.data)
-            segs.append(t)
+        if not isinstance(tr.data, np.ma.MaskedArray):
+            segs.append(tr)
+            continue
+        # contiguous unmasked runs, as views (Trace.split() would touch the input's stats)
+        good = ~np.ma.getmaskarray(tr.data)
+        edges = np.flatnonzero(np.diff(np.concatenate(([False], good, [False])).astype(np.int8)))
+        fs, t0 = tr.stats.sampling_rate, tr.stats.starttime.ns
+        for a, b in zip(edges[0::2].tolist(), edges[1::2].tolist(), strict=True):
+            header = tr.stats.copy()
+            header.starttime = UTCDateTime(ns=int(onset_ns_from(t0, a, fs=fs)))
+            segs.append(_Trace(data=tr.data.data[a:b], header=header))
     rates = {float(s.stats.sampling_rate) for s in segs}
     if len(rates) > 1:
         raise AeprocError(
