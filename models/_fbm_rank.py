@@ -1,0 +1,185 @@
+"""Exact rank queries against a changing multiset, for the strong/weak fiber classes.
+
+The bundle's current thresholds change one at a time: event ``k`` removes the
+breaking threshold ``t_k`` and inserts the fiber's new one. Both strong/weak rules
+ask, at event ``k`` and *before* the replacement, how many current values beat
+a query value ``y_k``:
+
+    count_k = #{x ∈ X0 : x ⋗ y_k} + Σ_{j<k} ([x⁺_j ⋗ y_k] − [x⁻_j ⋗ y_k]),
+
+with ``X0`` the values at the start of a chunk of events, ``x⁺_j``/``x⁻_j`` the
+value inserted/removed at event ``j`` and ``⋗`` either ``>`` or ``≥``. An event is
+strong when ``count_k < c``.
+
+:func:`classify` answers this exactly and without a per-event Python loop:
+
+1. a window ``(z_lo, z_hi]`` of values around the ``c``-th largest is chosen from
+   ``X0`` (``np.partition``); for a *fixed* value ``z`` the count at every event is
+   one cumulative sum, so events whose query lies above ``z_hi`` (with fewer than
+   ``c`` values beating ``z_hi``) are strong and those below ``z_lo`` (with at
+   least ``c`` beating ``z_lo``) are weak, for certain;
+2. the few remaining queries are answered exactly by counting only the values
+   inside the window: an offline 2-D dominance count (:func:`prefix_dominance`),
+   O(n log n) over those few points. If some query is neither certain nor inside
+   the window, the window is widened and step 1 repeated (it ends, at the
+   latest, with the whole real line as the window).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["classify", "prefix_dominance"]
+
+
+def prefix_dominance(
+    point_order: np.ndarray,
+    point_value: np.ndarray,
+    point_weight: np.ndarray,
+    query_order: np.ndarray,
+    query_value: np.ndarray,
+    *,
+    strict: bool,
+) -> np.ndarray:
+    """Return ``Σ_j w_j [order_j < qorder_i] [value_j ⋗ qvalue_i]`` for every query ``i``.
+
+    ``⋗`` is ``>`` when ``strict`` else ``≥``. Orders are non-negative integers,
+    all distinct between points and queries. The count is the merge-sort one
+    done level by level on the bits of the order (vectorised, O(n log n)):
+    at the level of the highest bit in which a point's and a query's orders
+    differ the point lies in the left half of their common block and the query
+    in the right half, so each (point, query) pair is counted exactly once.
+    """
+    n_p, n_q = point_order.size, query_order.size
+    out = np.zeros(n_q, dtype=np.int64)
+    if n_p == 0 or n_q == 0:
+        return out
+    n = n_p + n_q
+    value = np.concatenate([point_value, query_value])
+    # Ties: a point equal to the query sorts before it for ">", after it for "≥", so that
+    # "points after the query in value order" are exactly the points that beat it.
+    kind = np.concatenate([np.zeros(n_p, np.int8), np.ones(n_q, np.int8)])
+    if not strict:
+        kind = 1 - kind
+    order = np.lexsort((kind, value))
+    tau = np.concatenate([point_order, query_order]).astype(np.int64)[order]
+    w = np.concatenate([point_weight.astype(np.int64), np.zeros(n_q, np.int64)])[order]
+    qi = np.concatenate([np.full(n_p, -1, np.int64), np.arange(n_q, dtype=np.int64)])[order]
+    idx = np.arange(n, dtype=np.int64)
+    for b in range(int(tau.max()).bit_length() - 1, -1, -1):
+        half = (tau >> b) & 1
+        grp = tau >> (b + 1)
+        first = np.empty(n, dtype=bool)
+        first[0] = True
+        np.not_equal(grp[1:], grp[:-1], out=first[1:])
+        starts = np.flatnonzero(first)
+        ends = np.append(starts[1:], n) - 1
+        gid = np.cumsum(first) - 1
+        is0 = half == 0
+        cs = np.cumsum(np.where(is0, w, 0))
+        hit = (~is0) & (qi >= 0)
+        out[qi[hit]] += (cs[ends][gid] - cs)[hit]
+        # Stable partition of every block into its left (bit 0) and right (bit 1) halves.
+        c0 = np.cumsum(is0)
+        c0_before = (c0 - is0)[starts]
+        rank0 = c0 - is0 - c0_before[gid]
+        start = starts[gid]
+        n0 = (c0[ends] - c0_before)[gid]
+        new = np.where(is0, start + rank0, start + n0 + (idx - start - rank0))
+        tau2, w2, qi2 = np.empty_like(tau), np.empty_like(w), np.empty_like(qi)
+        tau2[new], w2[new], qi2[new] = tau, w, qi
+        tau, w, qi = tau2, w2, qi2
+    return out
+
+
+def _beats(x: np.ndarray, z: float, strict: bool) -> np.ndarray:
+    return x > z if strict else x >= z
+
+
+def _counts_at(z: float, x0: np.ndarray, x_in: np.ndarray, x_out: np.ndarray,
+               strict: bool) -> np.ndarray:
+    """Count of current values beating the fixed value ``z`` at every event (before it)."""
+    step = _beats(x_in, z, strict).astype(np.int64) - _beats(x_out, z, strict)
+    counts = np.empty(step.size, dtype=np.int64)
+    counts[0] = np.count_nonzero(_beats(x0, z, strict))
+    np.cumsum(step[:-1], out=counts[1:])
+    counts[1:] += counts[0]
+    return counts
+
+
+def _largest(x0_sorted_part: np.ndarray, n: int, r: int) -> float:
+    """The ``r``-th largest of ``n`` values (``+inf`` for r < 1, ``-inf`` for r > n)."""
+    if r < 1:
+        return np.inf
+    if r > n:
+        return -np.inf
+    return float(x0_sorted_part[n - r])
+
+
+def classify(
+    x0: np.ndarray,
+    query: np.ndarray,
+    x_in: np.ndarray,
+    x_out: np.ndarray,
+    *,
+    c: int,
+    strict: bool,
+) -> np.ndarray:
+    """Return ``count_k < c`` for every event ``k`` of a chunk (see the module docstring).
+
+    Parameters
+    ----------
+    x0 : ndarray
+        Values current at the start of the chunk (``N`` of them).
+    query : ndarray
+        Query value of event ``k`` (the breaking threshold).
+    x_in, x_out : ndarray
+        Value inserted and removed by event ``k`` (it counts only for later events).
+    c : int
+        Strong when fewer than ``c`` current values beat the query, 1 ≤ c ≤ N.
+    strict : bool
+        ``⋗`` is ``>`` (True) or ``≥`` (False).
+    """
+    k_ev = query.size
+    strong = np.zeros(k_ev, dtype=bool)
+    if k_ev == 0:
+        return strong
+    n = x0.size
+    # Radius (in ranks of X0) of the window around the c-th largest: start from the drift of
+    # the count at the c-th largest value over the chunk, then widen until nothing is left over.
+    z0 = float(np.partition(x0, n - c)[n - c])
+    drift = _counts_at(z0, x0, x_in, x_out, strict)
+    rho = int(np.abs(drift - drift[0]).max()) + 16
+    while True:
+        kth = [r for r in (n - c + rho, n - c - rho) if 0 <= r < n]
+        part = np.partition(x0, kth) if kth else x0
+        z_hi, z_lo = _largest(part, n, c - rho), _largest(part, n, c + rho)
+        a_hi = _counts_at(z_hi, x0, x_in, x_out, strict)
+        a_lo = _counts_at(z_lo, x0, x_in, x_out, strict)
+        above, below = query >= z_hi, query <= z_lo
+        sure_strong = above & (a_hi < c)
+        sure_weak = below & (a_lo >= c)
+        if not np.any((above & ~sure_strong) | (below & ~sure_weak)):
+            break
+        rho *= 4
+    strong[sure_strong] = True
+    amb = np.flatnonzero(~(above | below))
+    if amb.size == 0:
+        return strong
+
+    def in_window(x: np.ndarray) -> np.ndarray:
+        return (x > z_lo) & ((x <= z_hi) if strict else (x < z_hi))
+
+    # Exact: count_k = (count beating z_hi) + (window values beating y_k), which holds for
+    # z_lo < y_k < z_hi because a value beats y_k and not z_hi only inside the window.
+    win0 = np.sort(x0[in_window(x0)])
+    y = query[amb]
+    side = "right" if strict else "left"
+    count = a_hi[amb] + (win0.size - np.searchsorted(win0, y, side=side))
+    j_in, j_out = np.flatnonzero(in_window(x_in)), np.flatnonzero(in_window(x_out))
+    pt_order = np.concatenate([2 * j_in + 1, 2 * j_out + 1])
+    pt_value = np.concatenate([x_in[j_in], x_out[j_out]])
+    pt_weight = np.concatenate([np.ones(j_in.size, np.int64), -np.ones(j_out.size, np.int64)])
+    count += prefix_dominance(pt_order, pt_value, pt_weight, 2 * amb, y, strict=strict)
+    strong[amb] = count < c
+    return strong

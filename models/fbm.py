@@ -1,0 +1,270 @@
+"""Annealed, strain-controlled fiber-bundle model of a shear zone (Sect. 3.1, Fig. 3).
+
+The bundle has ``N`` fibers of modulus ``E`` (stress per unit strain per fiber) on a
+square lattice of ``side = ceil(√N)`` sites per row: fiber ``i`` sits at
+``ix = i % side``, ``iy = i // side`` (the last row is partly filled when ``N`` is not a
+square). All fibers see the bundle strain ``ε`` (dimensionless). Fiber ``i`` carries
+``a_i = ε − r_i``, with ``r_i`` the strain at which it last restarted (0 at first). It
+breaks when ``a_i`` reaches its strain threshold ``t`` (Weibull(m, λ), Eq. 8), releases
+``E t²/2`` (Eq. 10 as corrected), restarts unstrained and draws a new threshold — the
+paper's steps 1–4; its k-th failure is at the sum of its first k thresholds (step 3).
+The bundle stress is the corrected Eq. 9, ``τ(ε) = E (N ε − Σ_{breaks ≤ ε} t)``.
+
+Fibers do not share load, so each is an independent renewal process and the
+``N → ∞`` behaviour is exact renewal theory (:func:`models.renewal.renewal`, re-exported
+here as :func:`renewal`).
+
+Simulations
+-----------
+:func:`simulate`
+    Exact and event driven, with no O(N) work per event: strain is advanced in chunks
+    holding about ``chunk_events`` events; in a chunk every fiber whose next failure
+    lies below the chunk end is broken (vectorised, new thresholds drawn in bulk) until
+    none is left, and the chunk's events are sorted. Memory stays bounded: keep the
+    table (``keep_events``) or only the reductions on a strain grid (``strain_grid``,
+    ``energy_edges``); :func:`iter_events` streams the chunks.
+:func:`simulate_literal`
+    The paper's procedure word for word, O(N) per event: the slow reference.
+:func:`simulate_stepped`
+    The paper's rate form with a fixed strain step (an approximation, for the benchmark).
+
+Strong and weak fibers (ERRATA: two rules)
+------------------------------------------
+Each break is classified against the bundle's *current* thresholds at that moment,
+the breaking fiber's own threshold included (it is replaced just after):
+
+``"quantile"``
+    strong if fewer than ``⌈q N⌉`` current thresholds exceed ``t`` (q =
+    ``strong_fraction``): ``t`` is among the ``⌈q N⌉`` largest, ties counted alike.
+``"range"``
+    strong if ``t > f · t_max`` with ``t_max`` the largest current threshold (f =
+    ``range_factor``), the paper's ``0.9 t_max < t ≤ t_max``.
+
+Both are exact (:mod:`models._fbm_rank`), and events at equal strain are ordered by
+fiber index, then by the fiber's own order, exactly as the literal procedure takes them.
+
+Thresholds
+----------
+By default a fiber's k-th threshold is a deterministic function of a key drawn from
+``rng``, the fiber and k (a counter-based SplitMix64 hash turned into a Weibull
+variate), so the event table does not depend on ``chunk_events`` and the literal,
+event-driven and stepped simulations see the same thresholds for the same ``rng``
+state. ``thresholds=`` replaces the draws: an array of shape ``(N, n_draws)`` (row i
+is fiber i's sequence) or a callable ``f(fiber, k) -> t`` on integer arrays.
+"""
+
+import math
+from collections.abc import Iterator
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from models._checks import finite_array, positive_int
+from models._fbm_core import (
+    EVENT_DTYPE,
+    FBMResult,
+    FiberClass,
+    Rule,
+    _binned,
+    _edges,
+    _Params,
+    _params,
+    _stress_from,
+    _table,
+    _Thresholds,
+    lattice_side,
+)
+from models._fbm_rank import classify
+from models.fbm_reference import simulate_literal, simulate_stepped
+from models.renewal import RenewalPrediction, renewal
+
+__all__ = [
+    "EVENT_DTYPE",
+    "FBMResult",
+    "FiberClass",
+    "RenewalPrediction",
+    "Rule",
+    "iter_events",
+    "lattice_side",
+    "renewal",
+    "simulate",
+    "simulate_literal",
+    "simulate_stepped",
+]
+
+
+@dataclass(frozen=True, eq=False)
+class _Chunk:
+    """Columns of one chunk of events (the table is built only when wanted)."""
+
+    strain: np.ndarray
+    fiber: np.ndarray
+    threshold: np.ndarray
+    strong: np.ndarray
+
+
+class _Bundle:
+    """State of the event-driven simulation: restart strains, thresholds, draw counters."""
+
+    def __init__(self, p: _Params, draws: _Thresholds, chunk_events: int):
+        self.p, self.draws = p, draws
+        self.reset = np.zeros(p.N)
+        self.k = np.zeros(p.N, dtype=np.int64)
+        self.thr = draws(np.arange(p.N, dtype=np.int64), self.k)
+        # At most ~64 failures of one fiber per chunk keeps the per-chunk rounds few.
+        self.target = int(min(chunk_events, 64 * p.N))
+
+    def _classify(self, thr0, t, new) -> np.ndarray:
+        p = self.p
+        if p.rule == "quantile":
+            return classify(thr0, t, new, t, c=p.n_top, strict=True)
+        f = p.range_factor
+        return classify(f * thr0, t, f * new, f * t, c=1, strict=False)
+
+    def chunks(self) -> Iterator[_Chunk]:
+        p, eps = self.p, 0.0
+        frac = min(self.target / p.N, 0.5)
+        width = p.lam * (-math.log1p(-frac)) ** (1.0 / p.m)  # first-passage guess
+        while eps < p.eps_max:
+            last = eps + width >= p.eps_max
+            hi = p.eps_max if last else eps + width
+            below = np.less_equal if last else np.less
+            thr0 = self.thr.copy()
+            cand = np.flatnonzero(below(self.reset + self.thr, hi))
+            parts, rnd = [], 0
+            while cand.size:
+                t = self.thr[cand]
+                s = self.reset[cand] + t
+                kk = self.k[cand] + 1
+                new = self.draws(cand, kk)
+                self.k[cand], self.thr[cand], self.reset[cand] = kk, new, s
+                parts.append((s, cand, t, new, np.full(cand.size, rnd, np.int64)))
+                keep = below(s + new, hi)
+                cand = cand[keep]
+                rnd += 1
+            n = sum(x[0].size for x in parts)
+            if n:
+                s, fib, t, new, rr = (np.concatenate(x) for x in zip(*parts, strict=True))
+                order = np.argsort(s)
+                ss = s[order]
+                if np.any(ss[1:] == ss[:-1]):  # equal strains: fiber, then its own order
+                    order = np.lexsort((rr, fib, s))
+                s, fib, t, new = s[order], fib[order], t[order], new[order]
+                yield _Chunk(s, fib, t, self._classify(thr0, t, new))
+            # Aim the next chunk at the target number of events.
+            width *= min(max(self.target / max(n, 1), 0.25), 2.0)
+            eps = hi
+
+
+def iter_events(
+    N: int, *, m: float, lam: float, eps_max: float, E: float = 1.0,
+    rng: np.random.Generator | None = None, rule: Rule = "quantile",
+    strong_fraction: float = 0.1, range_factor: float = 0.9, thresholds: Any = None,
+    chunk_events: int | None = None,
+) -> Iterator[np.ndarray]:
+    """Yield the exact event table of :func:`simulate` in time-ordered chunks.
+
+    Same parameters as :func:`simulate`; each chunk is a structured array of
+    :data:`EVENT_DTYPE`. Memory is the bundle state (~24 bytes per fiber) plus one chunk.
+    """
+    p = _params(N, m, lam, eps_max, E, rule, strong_fraction, range_factor)
+    for ch in _bundle(p, rng, thresholds, chunk_events).chunks():
+        yield _table(p, ch.strain, ch.fiber, ch.threshold, ch.strong)
+
+
+def _bundle(p: _Params, rng, thresholds, chunk_events) -> _Bundle:
+    if chunk_events is None:
+        chunk_events = min(max(p.N // 2, 1 << 12), 1 << 22)
+    chunk_events = positive_int("chunk_events", chunk_events)
+    return _Bundle(p, _Thresholds(p.N, p.m, p.lam, rng, thresholds), chunk_events)
+
+
+def simulate(
+    N: int, *, m: float, lam: float, eps_max: float, E: float = 1.0,
+    rng: np.random.Generator | None = None, rule: Rule = "quantile",
+    strong_fraction: float = 0.1, range_factor: float = 0.9, thresholds: Any = None,
+    keep_events: bool = True, strain_grid: Any = None, energy_edges: Any = None,
+    chunk_events: int | None = None,
+) -> FBMResult:
+    """Simulate the annealed, strain-controlled bundle exactly, event by event.
+
+    Parameters
+    ----------
+    N : int
+        Number of fibers, ≥ 1.
+    m, lam : float
+        Weibull modulus and scale (strain) of the thresholds, > 0.
+    eps_max : float
+        Final bundle strain, > 0; breaks with strain ≤ eps_max are simulated.
+    E : float
+        Fiber modulus (stress per unit strain per fiber), > 0.
+    rng : numpy.random.Generator
+        Source of the threshold key (required unless ``thresholds`` is given).
+    rule : {"quantile", "range"}
+        Strong/weak rule (module docstring); ``strong_fraction`` (q, in (0, 1]) and
+        ``range_factor`` (f, in (0, 1)) are their parameters.
+    thresholds : array (N, n_draws) or callable, optional
+        Fixed threshold sequences instead of Weibull draws: row i, column k is fiber i's
+        k-th threshold (k = 0 the initial one); a callable gets integer arrays
+        ``(fiber, k)`` and returns the thresholds. Values must be finite and > 0.
+    keep_events : bool
+        Keep the event table (49 bytes per event; 5·10⁷ events at N = 10⁷, ε = 5).
+    strain_grid, energy_edges : array, optional
+        Compute the stress on this grid and the energy per strain bin (all and strong)
+        during the run, so that ``keep_events=False`` still gives them.
+    chunk_events : int, optional
+        Events per chunk (memory knob; default ``clip(N/2, 2¹², 2²²)``). The result does
+        not depend on it.
+
+    Returns
+    -------
+    FBMResult
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> res = simulate(100, m=2.0, lam=1.0, eps_max=3.0, rng=np.random.default_rng(1))
+    >>> bool(np.all(np.diff(res.events["strain"]) >= 0))
+    True
+    >>> bool(np.isclose(res.work, res.released_energy + res.stored_energy))
+    True
+    """
+    p = _params(N, m, lam, eps_max, E, rule, strong_fraction, range_factor)
+    grid = None if strain_grid is None else finite_array("strain_grid", strain_grid, ndim=1)
+    edges = None if energy_edges is None else _edges(energy_edges)
+    bundle = _bundle(p, rng, thresholds, chunk_events)
+    kept, n_ev, n_strong = [], 0, 0
+    sum_t, released, work_t = 0.0, 0.0, 0.0
+    stress_g = None if grid is None else np.empty(grid.size)
+    bins = None if edges is None else np.zeros((2, edges.size - 1))
+    eps_prev = -np.inf
+    for ch in bundle.chunks():
+        s, t, strong = ch.strain, ch.threshold, ch.strong
+        energy = (0.5 * p.E) * t * t
+        if grid is not None:
+            sel = (grid >= eps_prev) & (grid < s[-1])
+            stress_g[sel] = _stress_from(s, t, grid[sel], N=p.N, E=p.E, base_sum=sum_t)
+        if bins is not None:
+            bins[0] += _binned(s, energy, edges)
+            bins[1] += _binned(s[strong], energy[strong], edges)
+        sum_t += float(t.sum())
+        work_t += float(np.dot(t, p.eps_max - s))
+        released += float(energy.sum())
+        n_ev += s.size
+        n_strong += int(np.count_nonzero(strong))
+        eps_prev = float(s[-1])
+        if keep_events:
+            kept.append(_table(p, s, ch.fiber, t, strong))
+    if grid is not None:
+        sel = grid >= eps_prev
+        stress_g[sel] = p.E * (p.N * grid[sel] - sum_t)
+    events = (np.concatenate(kept) if kept else np.empty(0, EVENT_DTYPE)) if keep_events else None
+    work = p.E * (0.5 * p.N * p.eps_max**2 - work_t)
+    return FBMResult(
+        N=p.N, m=p.m, lam=p.lam, E=p.E, eps_max=p.eps_max, rule=p.rule,
+        strong_fraction=p.strong_fraction, range_factor=p.range_factor, side=p.side,
+        events=events, n_events=n_ev, n_strong=n_strong, released_energy=released, work=work,
+        reset_strain=bundle.reset, threshold=bundle.thr, strain_grid=grid,
+        stress_on_grid=stress_g, energy_edges=edges, energy_on_bins=bins,
+    )

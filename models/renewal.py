@@ -1,0 +1,256 @@
+"""Renewal-theory predictions for the annealed fiber bundle as ``N → ∞`` (ERRATA, FBM).
+
+Fibers share no load, so each is an independent renewal process in strain whose
+inter-renewal "times" are its Weibull(m, λ) thresholds; the carried strain of a fiber
+is the *age* ``A(ε)`` of its process. With ``F``/``f`` the threshold cdf/pdf, ``H`` the
+renewal function (expected breaks per fiber up to ε) and ``M = 1{≥0} + H`` the renewal
+measure including the start,
+
+    H(ε)        = F(ε) + ∫₀^ε H(ε − s) dF(s)              (renewal equation)
+    τ(ε)/(N E)  = E[A(ε)] = ∫ (ε−u)(1 − F(ε−u)) dM(u)     (mean carried strain)
+    U(ε)/N      = (E/2) ∫ K₂(ε − u) dM(u),  K₂(x) = E[t²; t ≤ x]
+    h = dH/dε,  u = dU/dε,  u → E E[t²] / (2 E[t])  for ε → ∞,
+
+and the thresholds of the breaks inside a strain window ``[a, b]`` have the density
+``g(t) = f(t) [M(b − t) − M(a − t)]`` (per fiber; ``∫g = H(b) − H(a)``), which gives the
+distribution of released energies ``U = E t²/2`` there (Fig. 3 insets).
+
+Numerics: the renewal equation is solved on a uniform grid of spacing ``step`` by the
+Riemann–Stieltjes trapezoid rule (Xie 1989), implicit in the newest value, with the
+history convolution done blockwise by FFT; the other quantities are midpoint
+Riemann–Stieltjes convolutions of ``dH`` with kernels known in closed form (incomplete
+gamma functions). All are second order in ``step`` for m ≥ 1; rates are central
+differences of the cumulative quantities. The solve is repeated with ``2·step`` and
+the Richardson estimate ``|q(step) − q(2 step)|/3`` is returned as ``error_estimate``.
+For m = 1 everything is closed form (Poisson): ``h = 1/λ``, ``E[A] = λ(1 − e^{−ε/λ})``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from scipy import signal, special
+
+from models._checks import finite_array, positive
+
+__all__ = ["RenewalPrediction", "renewal", "weibull_moment"]
+
+_BLOCK = 1024
+
+
+def weibull_moment(k: float, *, m: float, lam: float) -> float:
+    """``E[t^k]`` of Weibull(m, λ): ``λ^k Γ(1 + k/m)``."""
+    return float(lam**k * special.gamma(1.0 + k / m))
+
+
+class _Weibull:
+    def __init__(self, m: float, lam: float):
+        self.m, self.lam = m, lam
+
+    def cdf(self, x):
+        return -np.expm1(-((np.maximum(x, 0.0) / self.lam) ** self.m))
+
+    def pdf(self, x):
+        x = np.asarray(x, dtype=float)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            z = np.maximum(x, 0.0) / self.lam
+            out = self.m / self.lam * z ** (self.m - 1.0) * np.exp(-(z**self.m))
+        return np.where(x > 0, out, 0.0)
+
+    def partial_moment(self, k: float, x):
+        """``E[t^k; t ≤ x]``."""
+        a = 1.0 + k / self.m
+        z = (np.maximum(x, 0.0) / self.lam) ** self.m
+        return self.lam**k * special.gamma(a) * special.gammainc(a, z)
+
+
+def _solve_renewal_function(F: np.ndarray) -> np.ndarray:
+    """Renewal function on the grid from ``F`` on the grid (``F[0] = 0``)."""
+    n = F.size
+    H = np.zeros(n)
+    if n < 2:
+        return H
+    dF = np.diff(F, prepend=0.0)  # dF[j] = F_j − F_{j−1}, dF[0] = 0
+    c = 0.5 * dF[1]
+    denom = 1.0 - c
+    hbar = np.zeros(n)  # hbar[i] = (H_i + H_{i+1}) / 2
+    for a in range(1, n, _BLOCK):
+        b = min(a + _BLOCK, n)
+        # History: Σ_{i=0}^{a−2} hbar_i dF_{n−i} for all n in [a, b), by one FFT.
+        hist = signal.fftconvolve(hbar[: a - 1], dF[:b])[a:b] if a >= 2 else np.zeros(b - a)
+        for nn in range(a, b):
+            # In-block part: i from a−1 to nn−2.
+            lo = a - 1
+            s = hist[nn - a]
+            if nn - 2 >= lo:
+                s += np.dot(hbar[lo : nn - 1], dF[nn - lo : 1 : -1][: nn - 1 - lo])
+            H[nn] = (F[nn] + c * H[nn - 1] + s) / denom
+            hbar[nn - 1] = 0.5 * (H[nn - 1] + H[nn])
+    return H
+
+
+def _stieltjes(kernel, dH: np.ndarray, step: float) -> np.ndarray:
+    """``K(ε_n) + Σ_{j=1}^n K((n − j + ½) step) dH_j`` for n = 0 … len(dH)."""
+    n = dH.size
+    x = np.arange(n + 1) * step
+    half = kernel((np.arange(n) + 0.5) * step)
+    conv = signal.fftconvolve(dH, half)[:n] if n else np.zeros(0)
+    return kernel(x) + np.concatenate([[0.0], conv])
+
+
+def _rate(q: np.ndarray, step: float) -> np.ndarray:
+    return np.gradient(q, step, edge_order=2) if q.size > 2 else np.gradient(q, step)
+
+
+@dataclass(frozen=True, eq=False)
+class RenewalPrediction:
+    """Renewal-theory (N → ∞) predictions on the requested strains, per fiber.
+
+    Attributes
+    ----------
+    strain : ndarray
+        The requested strains.
+    mean_carried_strain : ndarray
+        ``E[A(ε)] = τ(ε)/(N E)``.
+    mean_stress : ndarray
+        ``τ(ε)/N = E · E[A(ε)]``, stress per fiber (unit of E).
+    carried_strain_std : ndarray
+        Standard deviation of one fiber's carried strain (the bundle's mean stress
+        fluctuates by ``E · std / √N``).
+    cumulative_events, event_rate : ndarray
+        ``H(ε)`` and ``h(ε) = dH/dε``, breaks per fiber (per unit strain).
+    cumulative_energy, energy_release_rate : ndarray
+        ``U(ε)/N`` and ``dU/dε / N`` (energy per fiber, per unit strain).
+    asymptotic_energy_release_rate : float
+        ``E E[t²] / (2 E[t])``, the ε → ∞ limit of ``energy_release_rate``.
+    error_estimate : dict
+        Richardson estimate of the absolute discretisation error of each array above.
+    step : float
+        Grid spacing used.
+    """
+
+    m: float
+    lam: float
+    E: float
+    strain: np.ndarray
+    mean_carried_strain: np.ndarray
+    mean_stress: np.ndarray
+    carried_strain_std: np.ndarray
+    cumulative_events: np.ndarray
+    event_rate: np.ndarray
+    cumulative_energy: np.ndarray
+    energy_release_rate: np.ndarray
+    asymptotic_energy_release_rate: float
+    error_estimate: dict
+    step: float
+    _grid_renewal: np.ndarray = field(repr=False)
+
+    def _measure(self, x: np.ndarray) -> np.ndarray:
+        grid = np.arange(self._grid_renewal.size) * self.step
+        return np.where(x >= 0, 1.0 + np.interp(x, grid, self._grid_renewal), 0.0)
+
+    def _window(self, window: Any) -> tuple[float, float]:
+        a, b = (float(v) for v in window)
+        end = (self._grid_renewal.size - 1) * self.step
+        if not (0 <= a < b <= end * (1 + 1e-12)):
+            raise ValueError(f"window must satisfy 0 ≤ a < b ≤ {end:g} (the solved strain "
+                             f"range), got {window!r}")
+        return a, b
+
+    def events_in_window(self, window: Any) -> float:
+        """Expected breaks per fiber with ``a < strain ≤ b``, ``H(b) − H(a)``."""
+        a, b = self._window(window)
+        return float(self._measure(np.array([b]))[0] - self._measure(np.array([a]))[0])
+
+    def threshold_pdf(self, t: Any, *, window: Any) -> np.ndarray:
+        """Density of the thresholds of breaks in ``window = (a, b)``, normalised to 1.
+
+        ``g(t) = f(t) [M(b − t) − M(a − t)] / (H(b) − H(a))`` (module docstring).
+        """
+        a, b = self._window(window)
+        t = finite_array("t", t)
+        w = _Weibull(self.m, self.lam)
+        g = w.pdf(t) * (self._measure(b - t) - self._measure(a - t))
+        return g / self.events_in_window((a, b))
+
+    def energy_pdf(self, energy: Any, *, window: Any) -> np.ndarray:
+        """Density of released energies ``U = E t²/2`` of breaks in ``window``, normalised."""
+        u = finite_array("energy", energy)
+        out = np.zeros(u.shape)
+        pos = u > 0
+        t = np.sqrt(2.0 * u[pos] / self.E)
+        out[pos] = self.threshold_pdf(t, window=window) / (self.E * t)
+        return out
+
+
+def _solve(w: _Weibull, E: float, step: float, n: int) -> dict:
+    x = np.arange(n + 1) * step
+    H = _solve_renewal_function(w.cdf(x))
+    dH = np.diff(H)
+    mean_a = _stieltjes(lambda y: y * (1.0 - w.cdf(y)), dH, step)
+    mean_a2 = _stieltjes(lambda y: y * y * (1.0 - w.cdf(y)), dH, step)
+    energy = 0.5 * E * _stieltjes(lambda y: w.partial_moment(2.0, y), dH, step)
+    return {
+        "H": H, "mean_carried_strain": mean_a,
+        "carried_strain_std": np.sqrt(np.maximum(mean_a2 - mean_a**2, 0.0)),
+        "cumulative_events": H, "event_rate": _rate(H, step),
+        "cumulative_energy": energy, "energy_release_rate": _rate(energy, step),
+    }
+
+
+_KEYS = ("mean_carried_strain", "carried_strain_std", "cumulative_events", "event_rate",
+         "cumulative_energy", "energy_release_rate")
+
+
+def renewal(*, m: float, lam: float, E: float = 1.0, strain: Any,
+            step: float | None = None) -> RenewalPrediction:
+    """Renewal-theory predictions of the annealed bundle for N → ∞.
+
+    Parameters
+    ----------
+    m, lam : float
+        Weibull modulus and scale (strain) of the thresholds, > 0.
+    E : float
+        Fiber modulus (stress per unit strain per fiber), > 0.
+    strain : array_like
+        Strains (≥ 0) at which to return the predictions.
+    step : float, optional
+        Grid spacing of the solver (fidelity knob; error ∝ step² for m ≥ 1). Default
+        ``λ / (200 max(1, m))``: below 1e-5 absolute in ``mean_carried_strain`` for m = 2.
+
+    Returns
+    -------
+    RenewalPrediction
+
+    Examples
+    --------
+    >>> p = renewal(m=1.0, lam=1.0, strain=[0.5, 2.0])
+    >>> np.allclose(p.mean_carried_strain, 1 - np.exp(-np.array([0.5, 2.0])), atol=1e-5)
+    True
+    >>> round(p.asymptotic_energy_release_rate, 6)  # E[t²]/(2E[t]) = 2/2
+    1.0
+    """
+    m, lam, E = positive("m", m), positive("lam", lam), positive("E", E)
+    eps = finite_array("strain", strain)
+    if eps.size and eps.min() < 0:
+        raise ValueError(f"strain must be ≥ 0, got {float(eps.min())!r}")
+    step = lam / (200.0 * max(1.0, m)) if step is None else positive("step", step)
+    end = float(eps.max()) if eps.size else 0.0
+    n = max(int(np.ceil(end / step)) + 2, 4)
+    n += n % 2  # so that the coarse grid (2·step) hits the same end point
+    w = _Weibull(m, lam)
+    fine = _solve(w, E, step, n)
+    coarse = _solve(w, E, 2.0 * step, n // 2)
+    x_f, x_c = np.arange(n + 1) * step, np.arange(n // 2 + 1) * 2.0 * step
+    out = {k: np.interp(eps, x_f, fine[k]) for k in _KEYS}
+    err = {k: float(np.max(np.abs(np.interp(eps, x_c, coarse[k]) - out[k]), initial=0.0)) / 3.0
+           for k in _KEYS}
+    err["mean_stress"] = E * err["mean_carried_strain"]
+    return RenewalPrediction(
+        m=m, lam=lam, E=E, strain=eps, mean_stress=E * out["mean_carried_strain"],
+        asymptotic_energy_release_rate=0.5 * E * weibull_moment(2, m=m, lam=lam)
+        / weibull_moment(1, m=m, lam=lam),
+        error_estimate=err, step=step, _grid_renewal=fine["H"], **out,
+    )
