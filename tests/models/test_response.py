@@ -1,0 +1,223 @@
+"""FRFs and time responses against direct solves, closed forms and an ODE integrator."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from models.contact import GLASS, collision
+from models.excitation import friction_force, half_sine_peak
+from models.response import (
+    ResonanceAliasWarning,
+    force_response_spectrum,
+    frf,
+    half_sine_response,
+    half_sine_response_spectrum,
+    impulse_response,
+    respond,
+)
+from models.structures import ModalDamping, RayleighDamping, force_chain, tetrahedron
+
+ZIG = force_chain(8, contact_force_N=0.1, geometry="zigzag")
+IN, OUT = (3, "x"), (5, "z")
+COL = collision(radius_m=1e-3, material=GLASS, speed_m_s=0.05)
+
+
+def _ode(s, force_fn, t_eval, i, o, quantity="displacement", max_step=np.inf):
+    """Reference: integrate M ẍ + C ẋ + K x = f with DOP853 at tight tolerance."""
+    K, C, m = s.K, s.C, s.mass_vector
+    n = s.n_dof
+
+    def rhs(t, y):
+        f = np.zeros(n)
+        f[i] = force_fn(t)
+        return np.concatenate([y[n:], (f - K @ y[:n] - C @ y[n:]) / m])
+
+    sol = solve_ivp(rhs, (0, t_eval[-1]), np.zeros(2 * n), t_eval=t_eval, method="DOP853",
+                    rtol=1e-11, atol=1e-22, max_step=max_step)
+    return sol.y[o] if quantity == "displacement" else sol.y[n + o]
+
+
+@pytest.mark.parametrize("kind", ["receptance", "mobility", "accelerance"])
+@pytest.mark.parametrize(
+    "damping", [ModalDamping(0.01), RayleighDamping(alpha_per_s=300.0, beta_s=3e-8)]
+)
+def test_modal_equals_direct(kind, damping):
+    s = ZIG.with_damping(damping)
+    f = np.linspace(0, 3e5, 3001)
+    Hm = frf(s, f, input_dof=IN, output_dof=OUT, kind=kind)
+    Hd = frf(s, f, input_dof=IN, output_dof=OUT, kind=kind, method="direct")
+    # 1e-9: the issue's bound; both are exact, they differ by solve round-off (cond ≲ 1e4)
+    assert np.max(np.abs(Hm - Hd)) <= 1e-9 * np.max(np.abs(Hd))
+
+
+def test_sdof_closed_form_corrected_eq5():
+    s = tetrahedron(contact_force_N=0.1, damping=ModalDamping(0.02))
+    k, m = s.K[2, 2], s.mass_vector[2]
+    wr = math.sqrt(k / m)
+    f = np.linspace(0, 2 * wr / (2 * np.pi), 501)
+    r = 2 * np.pi * f / wr
+    eq5 = 1 / (k * (1 - r**2 + 2j * 0.02 * r))  # ERRATA's corrected Eq. 5
+    H = frf(s, f, input_dof=(3, "z"), output_dof=(3, "z"))
+    np.testing.assert_allclose(H, eq5, rtol=1e-12)  # 1e-12: same closed form, round-off
+
+
+def test_truncation_and_residual_flexibility():
+    # the dropped modes (7..18) start at 48 kHz: below ~0.2 of that the residual is
+    # accurate to (f/f_7)² while plain truncation misses their whole static part
+    f = np.linspace(0, 1e4, 201)
+    full = frf(ZIG, f, input_dof=IN, output_dof=OUT)
+    trunc = frf(ZIG, f, input_dof=IN, output_dof=OUT, n_modes=6)
+    resid = frf(ZIG, f, input_dof=IN, output_dof=OUT, n_modes=6, residual=True)
+    e_t = np.max(np.abs(trunc - full))
+    e_r = np.max(np.abs(resid - full))
+    assert e_r < 0.1 * e_t  # the static correction removes most of the truncation error
+    # at f = 0 the residual makes the truncated sum exact: H(0) = (K⁻¹)_oi
+    static = np.linalg.solve(ZIG.K, np.eye(ZIG.n_dof)[ZIG.dof(*IN)])[ZIG.dof(*OUT)]
+    assert resid[0].real == pytest.approx(static, rel=1e-9)  # 1e-9: two solves' round-off
+    with pytest.raises(ValueError, match="zero modes"):
+        frf(force_chain(6, contact_force_N=0.1, tangential="none"), f, input_dof=(2, "z"),
+            output_dof=(2, "z"), n_modes=3, residual=True)
+
+
+def test_tiny_damping_peaks_resolved():
+    s = ZIG.with_damping(ModalDamping(1e-6))
+    m = s.modes()
+    i, o = s.dof(*IN), s.dof(*OUT)
+    H = frf(s, m.frequencies_Hz, input_dof=IN, output_dof=OUT)
+    Hd = frf(s, m.frequencies_Hz, input_dof=IN, output_dof=OUT, method="direct")
+    # direct solve at cond ~1/ζ = 1e6: 1e-8 relative agreement (independent truth)
+    np.testing.assert_allclose(Hd, H, rtol=1e-8)
+    # at ω_r the mode's own term φφ/(i c_r ω_r) = φφ/(2iζω_r²) dominates where the mode is
+    # strong and isolated; the others add ~2ζ ω²/|ω_s² − ω²| ≲ 1e-4 each
+    own = m.shapes[o] * m.shapes[i] / (1j * m.damping_per_s * m.omega_rad_s)
+    f = m.frequencies_Hz
+    gap = np.minimum(np.abs(f - np.roll(f, 1)), np.abs(f - np.roll(f, -1))) / f
+    ok = (np.abs(own) > 0.1 * np.abs(own).max()) & (gap > 0.01)
+    assert ok.sum() >= 2
+    np.testing.assert_allclose(H[ok], own[ok], rtol=1e-3)
+    # and a refined grid around the first peak finds the same height
+    f1 = m.frequencies_Hz[0]
+    fine = f1 * (1 + np.linspace(-5e-6, 5e-6, 2001))
+    peak = np.max(np.abs(frf(s, fine, input_dof=IN, output_dof=OUT)))
+    assert peak == pytest.approx(abs(H[0]), rel=1e-3)  # grid step 5e-9 vs half width 1e-6
+
+
+@pytest.mark.parametrize("method", ["modal", "direct"])
+def test_zero_damping_at_resonance_raises(method):
+    s = ZIG.with_damping(ModalDamping(0.0))
+    f1 = s.modes().frequencies_Hz[2]
+    with pytest.raises(ValueError, match=r"undamped \(ζ = 0\) and a requested frequency"):
+        frf(s, [1e3, f1], input_dof=IN, output_dof=OUT, method=method)
+    H = frf(s, [1e3, 1.01 * f1], input_dof=IN, output_dof=OUT, method=method)
+    assert np.all(np.isfinite(H))  # off resonance it is fine
+
+
+def test_long_chain_direct_sparse_path():
+    s = force_chain(120, contact_force_N=0.1, geometry="zigzag")
+    f = np.array([1e3, 1e4, 3e4])
+    a = frf(s, f, input_dof=(10, "z"), output_dof=(50, "x"))
+    b = frf(s, f, input_dof=(10, "z"), output_dof=(50, "x"), method="direct")
+    np.testing.assert_allclose(a, b, rtol=1e-8)  # 1e-8: 354-DOF sparse LU vs modal sum
+
+
+@pytest.mark.parametrize("quantity", ["displacement", "velocity"])
+def test_half_sine_fft_equals_closed_form_modal(quantity):
+    kw = dict(duration_s=COL.duration_s, impulse_Ns=COL.impulse_Ns, fs=2e6, n_samples=2000,
+              input_dof=IN, output_dof=OUT, quantity=quantity)
+    modal = half_sine_response(ZIG, **kw)
+    fft = half_sine_response(ZIG, **kw, method="fft")
+    # 1e-4: the issue's bound (measured ~1e-10: the spectrum above fs/2 is tiny)
+    assert np.max(np.abs(fft - modal)) <= 1e-4 * np.max(np.abs(modal))
+
+
+def test_half_sine_closed_form_against_ode():
+    T = COL.duration_s
+    F0 = half_sine_peak(duration_s=T, impulse_Ns=COL.impulse_Ns)
+    t = np.arange(600) / 2e6
+    ref = _ode(ZIG, lambda x: F0 * math.sin(math.pi * x / T) if x <= T else 0.0, t,
+               ZIG.dof(*IN), ZIG.dof(*OUT), max_step=T / 8)
+    x = half_sine_response(ZIG, duration_s=T, peak_force_N=F0, fs=2e6, n_samples=600,
+                           input_dof=IN, output_dof=OUT)
+    # 1e-7: the integrator's tolerance (rtol 1e-11 accumulated over ~60 periods)
+    assert np.max(np.abs(x - ref)) <= 1e-7 * np.max(np.abs(ref))
+
+
+def test_piecewise_linear_exact_against_ode(rng):
+    fs = 1e6
+    force = friction_force(fs=fs, rms_force_N=1e-3, band_Hz=(1e4, 4e5), rng=rng)
+    force = np.concatenate([force, np.zeros(200)])
+    t = np.arange(force.size) / fs
+    for q in ("displacement", "velocity"):
+        ref = _ode(ZIG, lambda x: np.interp(x, t, force), t, ZIG.dof(*IN), ZIG.dof(*OUT), q,
+                   max_step=1 / fs)
+        x = respond(ZIG, force, fs=fs, input_dof=IN, output_dof=OUT, quantity=q)
+        # 1e-7: integrator tolerance; the recursion itself is exact for linear segments
+        assert np.max(np.abs(x - ref)) <= 1e-7 * np.max(np.abs(ref))
+
+
+def test_acceleration_is_equation_of_motion():
+    # single free sphere: a = (f − c v − k x)/m exactly, checked on the tetrahedron z axis
+    s = tetrahedron(contact_force_N=0.1, damping=ModalDamping(0.03))
+    force = np.sin(np.linspace(0, 3, 300)) ** 2 * 1e-3
+    kw = dict(fs=5e6, input_dof=(3, "z"), output_dof=(3, "z"))
+    x, v, a = (respond(s, force, quantity=q, **kw) for q in
+               ("displacement", "velocity", "acceleration"))
+    k, m = s.K[2, 2], s.mass_vector[2]
+    c = 2 * 0.03 * math.sqrt(k * m)
+    np.testing.assert_allclose(a, (force - c * v - k * x) / m, atol=1e-10 * np.abs(a).max())
+
+
+def test_impulse_response_closed_form():
+    s = tetrahedron(contact_force_N=0.1, damping=ModalDamping(0.05))
+    k, m = s.K[2, 2], s.mass_vector[2]
+    wn = math.sqrt(k / m)
+    wd = wn * math.sqrt(1 - 0.05**2)
+    t = np.arange(500) / 2e6
+    h = np.exp(-0.05 * wn * t) * np.sin(wd * t) / (m * wd)
+    x = impulse_response(s, fs=2e6, n_samples=500, input_dof=(3, "z"), output_dof=(3, "z"))
+    np.testing.assert_allclose(x, h, atol=1e-12 * np.abs(h).max())  # exact recursion
+
+
+def test_fft_wraparound_guard():
+    force = np.zeros(400)
+    force[1] = 1e-3
+    kw = dict(fs=2e6, input_dof=IN, output_dof=OUT)
+    with pytest.raises(ValueError, match=r"give at least \d+ samples"):
+        respond(ZIG, force, method="fft", wraparound="raise", **kw)
+    padded = respond(ZIG, force, method="fft", **kw)
+    # the padded FFT agrees with the exact recursion up to the band-limited reading of the
+    # sampled input: compare at a well-sampled (fs ≫ f_max) level of 1e-2
+    exact = respond(ZIG, force, **kw)
+    assert np.max(np.abs(padded - exact)) < 0.05 * np.max(np.abs(exact))
+    with pytest.raises(ValueError, match="undamped mode never rings down"):
+        respond(ZIG.with_damping(ModalDamping(0.0)), force, method="fft", **kw)
+
+
+def test_alias_warning_names_lost_modes():
+    fs = 1.2e5  # Nyquist 60 kHz, below the upper modes of the chain
+    lost = ZIG.modes().frequencies_Hz > fs / 2
+    with pytest.warns(ResonanceAliasWarning, match=r"mode \d+ \(\d") as rec:
+        half_sine_response(ZIG, duration_s=COL.duration_s, impulse_Ns=COL.impulse_Ns, fs=fs,
+                           n_samples=100, input_dof=IN, output_dof=OUT)
+    assert str(rec[0].message).count("mode ") == lost.sum()
+
+
+def test_half_sine_spectrum_matches_dft_of_time_response():
+    fs, n = 1e6, 2**16  # 65 ms: the slowest mode (ζω ≈ 800/s) rings down to e^-50
+    x = half_sine_response(ZIG, duration_s=COL.duration_s, impulse_Ns=COL.impulse_Ns, fs=fs,
+                           n_samples=n, input_dof=IN, output_dof=OUT)
+    f = np.fft.rfftfreq(n, 1 / fs)
+    dft = np.fft.rfft(x) / fs
+    Y = half_sine_response_spectrum(ZIG, f, duration_s=COL.duration_s,
+                                    impulse_Ns=COL.impulse_Ns, input_dof=IN, output_dof=OUT)
+    band = f < 2e5
+    # 1e-6 of the peak: aliasing of the f^-4 tail folded from above fs/2
+    assert np.max(np.abs(dft[band] - Y[band])) <= 1e-6 * np.max(np.abs(Y))
+    f2, Y2 = force_response_spectrum(ZIG, np.eye(1, 64)[0], fs=fs, input_dof=IN,
+                                     output_dof=OUT)
+    np.testing.assert_allclose(Y2, frf(ZIG, f2, input_dof=IN, output_dof=OUT) / fs,
+                               rtol=1e-14)  # a unit sample's DFT is 1
