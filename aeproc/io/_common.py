@@ -92,12 +92,14 @@ def check_finite(trace: Trace, *, source: Any) -> None:
     if np.ma.isMaskedArray(data):
         finite = np.ma.getdata(finite) | np.ma.getmaskarray(data)
     if not finite.all():
-        i = int(np.flatnonzero(~np.asarray(finite))[0])
-        n_bad = int((~np.asarray(finite)).sum())
+        bad = ~np.asarray(finite)
+        i = int(np.flatnonzero(bad)[0])
+        value = np.asarray(data)[i]
+        value = complex(value) if data.dtype.kind == "c" else float(value)
         raise FormatError(
-            f"{source}: trace {trace.id!r} holds {n_bad} non-finite sample(s), the first at "
-            f"index {i} ({np.asarray(data)[i]!r}); aeproc needs finite samples (fix or cut them "
-            "in the source file)"
+            f"{source}: trace {trace.id!r} holds {int(bad.sum())} non-finite sample(s), the "
+            f"first at index {i} ({value!r}); aeproc needs finite samples (fix or cut them in "
+            "the source file)"
         )
 
 

@@ -65,7 +65,7 @@ _EXPERIMENT_KEYS = {"name": str, "normal_stress_Pa": float, "displacement_rate_m
                     "shear_area_m2": float, "description": str}
 _REQUIRED = ("name", "normal_stress_Pa", "displacement_rate_m_per_s", "shear_area_m2")
 _ROLE_KEYS = {"calibration_N_per_V": ("force",), "sensitivity_V_per_m_per_s2": ("lf", "hf"),
-              "preamp_gain_dB": ("lf", "hf")}
+              "sensitivity_V_per_m_per_s": ("lf", "hf"), "preamp_gain_dB": ("lf", "hf")}
 
 
 def _number(where: str, key: str, value: Any, *, positive: bool = True,
@@ -100,6 +100,8 @@ class Channel:
         Force sensor: newtons per volt (force channels only).
     sensitivity_V_per_m_per_s2 : float or None
         Accelerometer/AE sensor sensitivity, V per m/s².
+    sensitivity_V_per_m_per_s : float or None
+        Velocity sensitivity, V per m/s (sensors specified in velocity).
     preamp_gain_dB : float or None
         Preamplifier gain between sensor and recorder (dB).
     sampling_rate_Hz : float or None
@@ -113,6 +115,7 @@ class Channel:
     sensor: str | None = None
     calibration_N_per_V: float | None = None
     sensitivity_V_per_m_per_s2: float | None = None
+    sensitivity_V_per_m_per_s: float | None = None
     preamp_gain_dB: float | None = None
     sampling_rate_Hz: float | None = None
 
@@ -184,9 +187,16 @@ class Experiment:
     # ----------------------------------------------------------------- TOML in and out
 
     @classmethod
-    def from_dict(cls, doc: dict[str, Any], *, base_dir: str | os.PathLike[str] = ".",
-                  source: str = "experiment", check_files: bool = True) -> Experiment:
-        """Build from a parsed TOML document; relative ``file`` paths resolve in ``base_dir``."""
+    def from_dict(cls, doc: dict[str, Any], *, base_dir: str | os.PathLike[str] | None = None,
+                  source: str = "experiment", check_files: bool | None = None) -> Experiment:
+        """Build from a parsed TOML document.
+
+        Relative ``file`` paths are resolved in ``base_dir`` (and made absolute); with
+        ``base_dir=None`` they stay relative (to the folder the TOML will be dumped to, or
+        to the working directory when read), which is what a writer such as
+        :func:`aeproc.synth.synth` needs. ``check_files`` (default: when ``base_dir`` is
+        given) requires every file to exist.
+        """
         allowed_top = {"experiment", "channels", "metadata"}
         for key in doc:
             if key not in allowed_top:
@@ -206,7 +216,9 @@ class Experiment:
         if not isinstance(raw_channels, list) or not raw_channels:
             raise AeprocError(f"{source}: needs at least one [[channels]] entry")
         allowed_ch = [f.name for f in fields(Channel)]
-        base = Path(base_dir)
+        base = None if base_dir is None else Path(base_dir)
+        if check_files is None:
+            check_files = base is not None
         channels = []
         for i, ch in enumerate(raw_channels):
             where = f"{source}: [[channels]] #{i + 1}"
@@ -220,7 +232,8 @@ class Experiment:
             if not isinstance(ch["file"], str):
                 raise AeprocError(f"{where}: file must be a path string, got {ch['file']!r}")
             path = Path(ch["file"]).expanduser()
-            path = (path if path.is_absolute() else base / path).resolve()
+            if base is not None and not path.is_absolute():
+                path = (base / path).resolve()
             if check_files and not path.is_file():
                 raise FileNotFoundError(f"{where}: file = {ch['file']!r}: no such file "
                                         f"({path})")
@@ -274,7 +287,7 @@ class Experiment:
                     continue
                 if f.name == "file":
                     v = Path(v)
-                    if relative_to is not None:
+                    if relative_to is not None and v.is_absolute():
                         with contextlib.suppress(ValueError):  # another drive on Windows
                             v = Path(os.path.relpath(v, Path(relative_to).resolve()))
                     v = v.as_posix()
@@ -361,7 +374,7 @@ def _apply(tr: Trace, ch: Channel, *, where: str) -> Trace:
     calibration = dict(old.get("calibration") or {})
     file_gain = calibration.get("preamp_gain_dB")
     gain_removed = calibration.get("gain_removed_by") is not None
-    for key in ("calibration_N_per_V", "sensitivity_V_per_m_per_s2", "preamp_gain_dB"):
+    for key in _ROLE_KEYS:
         if getattr(ch, key) is not None:
             calibration[key] = getattr(ch, key)
     gain = float(old.get("gain_dB") or 0.0)
