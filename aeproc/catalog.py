@@ -269,7 +269,6 @@ def _load_csv(path: Path) -> pd.DataFrame:
             dtype={c: str for c in str_cols},
             keep_default_na=False,
             na_values={c: [""] for c in dtypes if c not in str_cols},
-            float_precision="round_trip",
         )
     if list(raw.columns) != meta["columns"]:
         raise FormatError(f"{str(path)!r}: columns do not match its header")

@@ -76,9 +76,18 @@ def _batches(windows: HitWindows, batch_samples: int) -> Iterator[tuple[int, int
 
 
 def _segment_sums(values: np.ndarray, offsets: np.ndarray) -> np.ndarray:
-    """Sums of ``values`` over segments ``[offsets[k], offsets[k+1])`` (may be empty)."""
-    cs = np.concatenate(([0.0], np.cumsum(values, dtype=np.float64)))
-    return cs[offsets[1:]] - cs[offsets[:-1]]
+    """Sums of ``values`` over segments ``[offsets[k], offsets[k+1])`` (0 for empty ones).
+
+    Each segment is summed on its own (``np.add.reduceat``), so a small hit next to a
+    large one keeps full relative precision (a difference of cumulative sums would not).
+    """
+    out = np.zeros(len(offsets) - 1)
+    nonempty = offsets[1:] > offsets[:-1]
+    if nonempty.any():
+        # empty segments have no length, so consecutive non-empty starts bound each sum
+        v = values.astype(np.float64, copy=False)
+        out[nonempty] = np.add.reduceat(v, offsets[:-1][nonempty])
+    return out
 
 
 def hit_features(
