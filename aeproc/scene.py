@@ -66,7 +66,7 @@ the key names)::
     templates = "shared"              # "shared" (reuse impulse responses) | "per_event"
     friction_bank = 16                # friction realisations in the shared bank
     template_tol = 1e-4               # template ends where |w| stays below tol · peak
-    max_template_s = 4e-3
+    max_template_s = 0.02             # longest template (ring-down of the force chain)
     filter_order = 4                  # causal Butterworth order of each sensor's band
     dtype = "float32"                 # "float32" | "float64"
 
@@ -458,7 +458,7 @@ class SynthesisSpec:
     templates: Literal["shared", "per_event"] = "shared"
     friction_bank: int = 16
     template_tol: float = 1e-4
-    max_template_s: float = 4e-3
+    max_template_s: float = 0.02
     filter_order: int = 4
     dtype: Literal["float32", "float64"] = "float32"
 
@@ -466,7 +466,7 @@ class SynthesisSpec:
         "templates": (_choice(("shared", "per_event")), "shared"),
         "friction_bank": (_int(1), 16),
         "template_tol": (_range(0.0, 1.0, "neither"), 1e-4),
-        "max_template_s": (_pos, 4e-3),
+        "max_template_s": (_pos, 0.02),
         "filter_order": (_int(1), 4),
         "dtype": (_choice(("float32", "float64")), "float32"),
     }

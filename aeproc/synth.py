@@ -405,7 +405,7 @@ def _templates(scene: Scene, plan: Plan, sensor: SensorSpec, cache: dict[str, An
     for st, kind, name in plan.templates:
         if name != sensor.name:
             continue
-        chain = sw.SensorChain(_structure(st, scene, cache), sensor, scene, kind)
+        chain = sw.SensorChain(_structure(st, scene, cache), sensor, scene, kind, cache=cache)
         if kind == "collision":
             forces = [sw.collision_force(scene, speed_m_s=ex.impact_speed_m_s,
                                          fs=chain.fs_model)]
@@ -483,7 +483,8 @@ def _per_event_waves(scene: Scene, src: pd.DataFrame, sensor: SensorSpec,
     e_ratio = src["source_energy"].to_numpy(float) / scene.reference_energy
     for st, kind, er, gn in zip(src["structure"], src["excitation"], e_ratio, gain, strict=True):
         if (st, kind) not in chains:
-            chains[(st, kind)] = sw.SensorChain(_structure(st, scene, cache), sensor, scene, kind)
+            chains[(st, kind)] = sw.SensorChain(_structure(st, scene, cache), sensor, scene,
+                                                 kind, cache=cache)
         chain = chains[(st, kind)]
         if gn <= 0:
             waves.append(np.zeros(0))

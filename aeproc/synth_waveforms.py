@@ -11,12 +11,18 @@ The chain of one AE event at one sensor, all linear::
       → volts                           × coupling × sensitivity × preamp gain
       → sampled at the sensor rate
 
-Because the chain is linear, a *template* — the response to the reference excitation
-of a reference-energy event at distance r0 — is computed once and scaled by each
-event's amplitude (``templates = "shared"``; friction draws one of a bank of
-realisations). ``templates = "per_event"`` recomputes the chain for every event with
-its own collision speed (from its energy) and its own friction realisation; the cost
-of sharing is measured in ``benchmarks/bench_synth.py``.
+The chain is linear and time-invariant, so two levels of reuse are available:
+
+- the structure's response to a unit force sample (:attr:`SensorChain.kernels`) is
+  computed once per structure × excitation direction × sensor; convolving a force with
+  it is exactly what ``models.response.respond`` returns for that force (both treat the
+  force as linear between samples), so this reuse costs nothing in accuracy;
+- a *template* — the clean waveform of the reference excitation of a reference-energy
+  event at distance r0 — is computed once and scaled by each event's amplitude
+  (``templates = "shared"``; friction events draw one of a bank of realisations).
+  ``templates = "per_event"`` instead builds each event's own force (collision speed
+  from its energy, a fresh friction realisation) and convolves it with the kernels. What
+  sharing costs in accuracy is measured in ``benchmarks/bench_synth.py``.
 
 Everything is computed at an internal rate ``fs_model = k · fs`` (k a whole number,
 ``fs_model ≥ MODEL_RATE_HZ``) so that the collision pulse and the structure's modes are
@@ -96,17 +102,35 @@ def _material(scene: Scene) -> Any:
     return contact.Material(E_Pa=m.E_Pa, nu=m.nu, density_kg_m3=m.density_kg_m3)
 
 
-def io_dofs(structure: Any, kind: str) -> tuple[int, int]:
-    """Input and output degrees of freedom of an excitation ``kind``.
+def force_direction(structure: Any, kind: str) -> tuple[int, np.ndarray]:
+    """Particle and unit direction of the force of an excitation ``kind``.
 
-    The force acts on the first free particle — along z (towards the sensor, normal to
-    the shear plane) for a collision, along x (in the shear direction) for friction — and
-    the sensor sees the z motion of the last free particle (the same one in a tetrahedron).
+    The force acts on the first free particle at its first contact: along the contact
+    normal for a collision (grains collide along their line of centres), along the
+    shear direction x projected onto the contact plane for friction (tangential slip).
     """
-    free = structure.free_particles
-    inp = structure.dof(free[0], 2 if kind == "collision" else 0)
-    out = structure.dof(free[-1], 2)
-    return inp, out
+    p = int(structure.free_particles[0])
+    c = int(np.flatnonzero((structure.contacts == p).any(axis=1))[0])
+    n = np.asarray(structure.normals[c], dtype=float)
+    if kind == "collision":
+        return p, n / np.linalg.norm(n)
+    for axis in (np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0])):
+        t = axis - (axis @ n) * n
+        if np.linalg.norm(t) > 1e-9:
+            return p, t / np.linalg.norm(t)
+    raise AssertionError("a unit normal is parallel to both x and y")  # pragma: no cover
+
+
+def io_dofs(structure: Any, kind: str) -> tuple[list[tuple[int, float]], int]:
+    """Weighted input DOFs ``[(dof, weight)]`` of the force, and the output DOF.
+
+    The sensor sees the z motion (normal to the shear plane, towards the sensor) of the
+    last free particle (in a tetrahedron the same particle that is excited).
+    """
+    p, d = force_direction(structure, kind)
+    inputs = [(structure.dof(p, a), float(d[a])) for a in range(3) if abs(d[a]) > 1e-12]
+    out = structure.dof(int(structure.free_particles[-1]), 2)
+    return inputs, out
 
 
 def collision_force(scene: Scene, *, speed_m_s: float, fs: float) -> np.ndarray:
@@ -142,7 +166,8 @@ def friction_forces(scene: Scene, *, rms_force_N: float, fs: float, n: int,
 class SensorChain:
     """Structure response → band → volts → decimation for one sensor and structure."""
 
-    def __init__(self, structure: Any, sensor: SensorSpec, scene: Scene, kind: str) -> None:
+    def __init__(self, structure: Any, sensor: SensorSpec, scene: Scene, kind: str, *,
+                 cache: dict | None = None) -> None:
         self.sensor = sensor
         self.k = oversampling(sensor.fs_Hz)
         self.fs_model = self.k * sensor.fs_Hz
@@ -151,40 +176,61 @@ class SensorChain:
         self.sos = band_sos(sensor.band_Hz, fs=self.fs_model, order=syn.filter_order)
         self.scale = sensor.coupling * sensor.sensitivity * sensor.gain
         self.structure = structure
-        self.input_dof, self.output_dof = io_dofs(structure, kind)
-        self._h: np.ndarray | None = None
+        self.inputs, self.output_dof = io_dofs(structure, kind)
+        self._cache = {} if cache is None else cache
+
+    def _respond(self, force_N: np.ndarray, dof: int) -> np.ndarray:
+        """Motion at the output DOF for ``force_N`` (length ``n_model``) at input ``dof``."""
+        from models import response
+
+        return np.asarray(response.respond(
+            self.structure, force_N, fs=self.fs_model, input_dof=dof,
+            output_dof=self.output_dof, quantity=self.sensor.quantity,
+        ))[: self.n_model]
+
+    def _dof_kernels(self, dof: int) -> tuple[np.ndarray, np.ndarray]:
+        key = ("kernels", id(self.structure), self.fs_model, self.n_model, dof,
+               self.output_dof, self.sensor.quantity)
+        if key not in self._cache:
+            e = np.zeros(self.n_model)
+            e[0] = 1.0
+            g0 = self._respond(e, dof)
+            e[0], e[1] = 0.0, 1.0
+            self._cache[key] = (g0, self._respond(e, dof))
+        return self._cache[key]
 
     @property
-    def impulse(self) -> np.ndarray:
-        """Impulse response of the structure at ``fs_model`` (per N·s), computed once."""
-        if self._h is None:
-            from models import response
+    def kernels(self) -> tuple[np.ndarray, np.ndarray]:
+        """Responses to a unit force sample at index 0 and at index 1 along the direction.
 
-            self._h = response.impulse_response(
-                self.structure, fs=self.fs_model, n_samples=self.n_model,
-                input_dof=self.input_dof, output_dof=self.output_dof,
-                quantity=self.sensor.quantity,
-            )
-        return self._h
+        ``models.response.respond`` is exact for a force linear between samples, so the
+        response to any sampled force ``f`` is ``f[0] g0 + Σ_{k≥1} f[k] g1[n − k + 1]``:
+        a convolution with a reused kernel, as exact as a fresh ``respond`` call. The
+        per-DOF kernels are computed once (shared by collision and friction through
+        ``cache``).
+        """
+        parts = [(w, self._dof_kernels(dof)) for dof, w in self.inputs]
+        return (sum(w * g[0] for w, g in parts), sum(w * g[1] for w, g in parts))
 
     def shared(self, force_N: np.ndarray) -> np.ndarray:
-        """Volts at the sensor rate for ``force_N`` by convolution with the impulse response."""
+        """Volts at the sensor rate for ``force_N``, by convolution with the reused kernels."""
         from scipy.signal import fftconvolve
 
-        motion = fftconvolve(force_N, self.impulse)[: self.n_model] / self.fs_model
+        g0, g1 = self.kernels
+        f = np.asarray(force_N, dtype=float)[: self.n_model]
+        motion = f[0] * g0
+        if f.size > 1:
+            motion = motion + fftconvolve(f[1:], g1)[: self.n_model]
         return self._to_volts(motion)
 
     def exact(self, force_N: np.ndarray) -> np.ndarray:
-        """Volts at the sensor rate for ``force_N`` by a fresh response computation."""
-        from models import response
+        """Volts at the sensor rate for ``force_N`` by a fresh ``respond`` computation.
 
+        The reference that :meth:`shared` is measured against (equal to round-off).
+        """
         f = np.zeros(self.n_model)
         f[: min(force_N.size, self.n_model)] = force_N[: self.n_model]
-        motion = response.respond(
-            self.structure, f, fs=self.fs_model, input_dof=self.input_dof,
-            output_dof=self.output_dof, quantity=self.sensor.quantity,
-        )
-        return self._to_volts(np.asarray(motion)[: self.n_model])
+        return self._to_volts(sum(w * self._respond(f, dof) for dof, w in self.inputs))
 
     def _to_volts(self, motion: np.ndarray) -> np.ndarray:
         from scipy.signal import sosfilt
@@ -195,10 +241,18 @@ class SensorChain:
 
 
 def trim(waveforms: np.ndarray, *, tol: float) -> np.ndarray:
-    """Cut the common tail where every variant stays below ``tol`` × its peak."""
+    """Cut the common tail where every variant stays below ``tol`` × its peak.
+
+    A waveform that has not decayed to ``tol`` within its length (``max_template_s``)
+    gets a half-cosine taper over its last 10 % instead of a step at the cut.
+    """
     w = np.atleast_2d(waveforms)
     peak = np.max(np.abs(w), axis=1, keepdims=True)
     above = np.abs(w) > tol * np.where(peak > 0, peak, np.inf)
     cols = np.flatnonzero(above.any(axis=0))
     n = int(cols[-1]) + 1 if cols.size else 1
-    return np.ascontiguousarray(w[:, :n])
+    out = np.array(w[:, :n], dtype=float)
+    if n == w.shape[1] and n >= 10:
+        m = n // 10
+        out[:, n - m:] *= 0.5 * (1.0 + np.cos(np.pi * np.arange(1, m + 1) / m))
+    return out
