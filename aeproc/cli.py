@@ -84,10 +84,80 @@ def _run_demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_detect(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "detect",
+        help="detect AE hits in recordings and write the hit catalog",
+        description="Detect hits (constant threshold with HDT/PDT/HLT, or STA/LTA) on the AE "
+        "channels of an experiment (.toml) or of recording files, measure their features and "
+        "write the catalog (.h5 or .csv). Times in seconds, thresholds in V or dB_AE.",
+    )
+    p.add_argument("inputs", nargs="+", metavar="EXPERIMENT_OR_FILES",
+                   help="one experiment .toml, or recording files")
+    p.add_argument("-o", "--output", required=True, metavar="CATALOG",
+                   help="catalog file to write (.h5 or .csv)")
+    p.add_argument("--method", choices=("threshold", "recursive_stalta", "classic_stalta"),
+                   default="threshold")
+    thr = p.add_mutually_exclusive_group()
+    thr.add_argument("--threshold-V", type=float, help="threshold in volts as recorded")
+    thr.add_argument("--threshold-dBAE", type=float,
+                     help="threshold in dB_AE at the sensor (preamp gain from the metadata)")
+    p.add_argument("--hdt-s", type=float, default=200e-6, help="hit definition time (200e-6)")
+    p.add_argument("--pdt-s", type=float, default=None, help="peak definition time (none)")
+    p.add_argument("--hlt-s", type=float, default=0.0, help="hit lockout time (0)")
+    p.add_argument("--max-duration-s", type=float, default=None, help="maximum hit duration")
+    p.add_argument("--pretrigger-s", type=float, default=0.0, help="pretrigger window (0)")
+    p.add_argument("--sta-s", type=float, help="STA window (STA/LTA methods)")
+    p.add_argument("--lta-s", type=float, help="LTA window (STA/LTA methods)")
+    p.add_argument("--thr-on", type=float, help="STA/LTA trigger-on level")
+    p.add_argument("--thr-off", type=float, help="STA/LTA trigger-off level")
+    p.add_argument("--max-len-s", type=float, default=None, help="maximum STA/LTA trigger length")
+    p.add_argument("--event-window-s", type=float, default=None,
+                   help="group hits of all channels into events within this window")
+    p.add_argument("--displacement-rate", type=float, default=None, metavar="M_PER_S",
+                   help="shear rate for displacement_m (default: from the experiment)")
+    p.add_argument("--roles", default="hf",
+                   help="comma-separated channel roles to process, or 'all' (default: hf)")
+    p.add_argument("--chunk-samples", type=int, default=1 << 22, help="block length (samples)")
+    p.add_argument("--progress", action="store_true", help="show progress bars")
+    p.set_defaults(func=_run_detect)
+
+
+def _run_detect(args: argparse.Namespace) -> int:
+    from aeproc.detect import detect_files
+
+    cat = detect_files(
+        args.inputs,
+        output=args.output,
+        method=args.method,
+        threshold_V=args.threshold_V,
+        threshold_dBAE=args.threshold_dBAE,
+        hdt_s=args.hdt_s,
+        pdt_s=args.pdt_s,
+        hlt_s=args.hlt_s,
+        max_duration_s=args.max_duration_s,
+        pretrigger_s=args.pretrigger_s,
+        sta_s=args.sta_s,
+        lta_s=args.lta_s,
+        thr_on=args.thr_on,
+        thr_off=args.thr_off,
+        max_len_s=args.max_len_s,
+        event_window_s=args.event_window_s,
+        displacement_rate_m_per_s=args.displacement_rate,
+        roles=None if args.roles == "all" else tuple(r for r in args.roles.split(",") if r),
+        chunk_samples=args.chunk_samples,
+        progress=args.progress,
+    )
+    n_traces = cat.trace_id.nunique()
+    print(f"{len(cat)} hits on {n_traces} trace(s) -> {args.output}")
+    return 0
+
+
 _COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
     _cmd_info,
     _cmd_synth,
     _cmd_demo,
+    _cmd_detect,
 ]
 
 

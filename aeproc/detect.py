@@ -385,11 +385,16 @@ def _windows(
 
 
 def _read_any(path: Path) -> Stream:
+    from aeproc.errors import FormatError
+
     try:
         from aeproc.io import read
     except ImportError:  # readers not installed yet: ObsPy's formats only
         from obspy import read
-    return read(str(path))
+    try:
+        return read(str(path))
+    except TypeError as exc:  # ObsPy's "Unknown format" and friends
+        raise FormatError(f"cannot read {str(path)!r}: {exc}") from None
 
 
 def detect_files(
