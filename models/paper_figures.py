@@ -26,6 +26,7 @@ and the strong energy-release rate per fiber is
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -166,7 +167,8 @@ def class_prediction(
             y = s / fr
             sc = np.where(y >= eps, (1.0 + H[i]) * w.sf(y), np.interp(y, s, sc_grid))
             with np.errstate(divide="ignore"):  # S_c = 1 gives log 0 and P = 0
-                p_strong = np.exp((N - 1) * np.log1p(-np.clip(sc, 0.0, 1.0)))
+                p_strong = (np.exp((N - 1) * np.log1p(-np.clip(sc, 0.0, 1.0))) if N > 1
+                            else np.ones(s.size))
         # break density at ε with threshold s: f(s) h(ε − s), plus the first break f(ε) δ(ε−s)
         dens = f[: i + 1] * nu[i::-1]
         first = f[i] * p_strong[-1]
@@ -229,13 +231,18 @@ class Fig3Data:
     E: float
 
 
-def _bin_probability_from_pdf(pdf, edges: np.ndarray, n_nodes: int = 24) -> np.ndarray:
-    """∫ pdf over each bin by Gauss–Legendre in log energy (pdf smooth within bins)."""
+def _bin_probability_from_pdf(pdf, edges: np.ndarray, *, breaks=(), n_nodes: int = 24
+                              ) -> np.ndarray:
+    """∫ pdf over each bin by Gauss–Legendre in log energy, split at the pdf's jumps ``breaks``
+    (the window ends: a break at strain a or b has threshold ≤ a or ≤ b)."""
     t, wts = np.polynomial.legendre.leggauss(n_nodes)
-    lo, hi = np.log(edges[:-1])[:, None], np.log(edges[1:])[:, None]
-    z = 0.5 * (hi - lo) * t + 0.5 * (hi + lo)
-    u = np.exp(z)
-    return np.sum(pdf(u.ravel()).reshape(u.shape) * u * 0.5 * (hi - lo) * wts, axis=1)
+    out = np.zeros(edges.size - 1)
+    for i, (lo, hi) in enumerate(itertools.pairwise(edges)):
+        pts = np.log([lo, *sorted(x for x in breaks if lo < x < hi), hi])
+        a, b = pts[:-1, None], pts[1:, None]
+        u = np.exp(0.5 * (b - a) * t + 0.5 * (b + a))
+        out[i] = np.sum(pdf(u.ravel()).reshape(u.shape) * u * 0.5 * (b - a) * wts)
+    return out
 
 
 def fig3(
@@ -254,7 +261,7 @@ def fig3(
     n_strain, n_strain_bins : int
         Points of the stress curve and bins of the energy-release rate over ``[0, eps_max]``.
     energy_edges : array, optional
-        Bins of released energy; default 40 log-spaced bins from 1e-4 to the largest energy
+        Bins of released energy; default 40 log-spaced bins from 1e-7 E λ² to the largest energy
         that a phase may hold (``E t²/2`` at t with ``S(t) = 1e-9``).
     phases : dict, optional
         Phase name → strain window; default :data:`PHASES` (clipped to ``eps_max``).
@@ -269,7 +276,7 @@ def fig3(
     cum = np.interp(edges_s, ren.strain, ren.cumulative_energy)
     if energy_edges is None:
         t_hi = lam * (-math.log(1e-9)) ** (1.0 / m)
-        energy_edges = np.geomspace(1e-4 * E * lam**2, 0.5 * E * t_hi**2, 41)
+        energy_edges = np.geomspace(1e-7 * E * lam**2, 0.5 * E * t_hi**2, 41)
     e_edges = finite_array("energy_edges", energy_edges, ndim=1)
     counts, prob, prob_pred = {}, {}, {}
     for name, (a, b) in phases.items():
@@ -279,7 +286,8 @@ def fig3(
         counts[name] = c
         prob[name] = c / max(int(sel.sum()), 1)
         prob_pred[name] = _bin_probability_from_pdf(
-            lambda u, a=a, b=b: ren.energy_pdf(u, window=(a, b)), e_edges)
+            lambda u, a=a, b=b: ren.energy_pdf(u, window=(a, b)), e_edges,
+            breaks=(0.5 * E * a * a, 0.5 * E * b * b))
         phases[name] = (a, b)
     return Fig3Data(
         strain=strain, stress_per_fiber=res.stress(strain) / N, stress_predicted=stress_pred,
