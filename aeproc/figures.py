@@ -279,10 +279,16 @@ def fig_spectra(
         if pk is not None and len(pk):
             a.plot(pk["frequency_Hz"] / 1e3, pk["amplitude"], "o", mfc="none", color="k",
                    ms=6, label="peaks")
-            for fr, am in zip(pk["frequency_Hz"] / 1e3, pk["amplitude"], strict=True):
-                a.annotate(f"{fr:.3g} kHz", (fr, am), xytext=(0, 6), textcoords="offset points",
-                           ha="center", fontsize=8)
+            last, lift = -np.inf, 0
+            for fr, am in sorted(zip(pk["frequency_Hz"] / 1e3, pk["amplitude"], strict=True)):
+                # neighbours closer than 8 % of the axis get staggered labels, not overlapping
+                lift = lift + 11 if fr - last < 0.08 * f.max() else 0
+                last = fr
+                a.annotate(f"{fr:.3g} kHz", (fr, am), xytext=(0, 6 + lift),
+                           textcoords="offset points", ha="center", fontsize=8)
         a.set_yscale("log")
+        y0, y1 = a.get_ylim()
+        a.set_ylim(y0, y1 * (y1 / y0) ** 0.12)  # room for the peak labels at the top
         a.set_xlim(0, f.max())
         a.set_xlabel("frequency (kHz)")
         a.set_ylabel(f"amplitude ({units.get(role, 'V')})")
@@ -327,6 +333,9 @@ def draw_stack(ax: Axes, s: Stack, *, color: str = "C0", label: str | None = Non
         ax.set_ylim(bottom=0)
     else:
         x = s.axis * k
+        if band is not None and s.unit != "Pa":  # a stress level has no meaningful null
+            ax.fill_between(x, band[0] * value_scale, band[1] * value_scale, color="0.82",
+                            lw=0, label=f"null {100 * s.ci:.0f} % (random epochs)")
         lv = list(s.quantile_levels)
         if 0.25 in lv and 0.75 in lv:
             ax.fill_between(x, s.quantiles[lv.index(0.25)] * value_scale,

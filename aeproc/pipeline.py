@@ -40,6 +40,8 @@ if TYPE_CHECKING:  # pragma: no cover
 log = get_logger(__name__)
 
 ROLES = ("lf", "hf")
+# accelerometer bursts ring at a few kHz: a 1 ms hit definition time keeps one burst one hit
+_DETECT_DEFAULTS: dict[str, dict[str, Any]] = {"lf": {"hdt_s": 1e-3}, "hf": {}}
 STEPS = ("detect", "spectra", "jumps", "stacks", "stats")
 
 
@@ -236,6 +238,7 @@ def process(
     spectrum_window_s: Mapping[str, float] | None = None,
     spectrum_pretrigger_s: float = 0.0,
     spectrum_max_events: int | None = None,
+    peak_prominence_dB: float = 6.0,
     min_drop_Pa: float = 30.0,
     min_separation_s: float | None = None,
     calibration_N_per_V: float | None = None,
@@ -246,7 +249,7 @@ def process(
     stack_after: float | None = None,
     bins: int = 40,
     precursor_window: tuple[float, float] | None = None,
-    rms_window_s: float = 1e-3,
+    rms_window_s: float | None = None,
     n_boot: int = 1000,
     n_null: int = 1000,
     null_exclusion: float = 0.0,
@@ -265,7 +268,8 @@ def process(
     detect_method : str
         Passed to :func:`aeproc.detect.detect` (``"threshold"``, STA/LTA, ...).
     detect_options : mapping role -> dict, optional
-        Extra keyword arguments of :func:`aeproc.detect.detect` per role
+        Extra keyword arguments of :func:`aeproc.detect.detect` per role, over the
+        defaults (``hdt_s = 1 ms`` for ``lf``, the detector's own for ``hf``)
         (e.g. ``{"hf": {"threshold_V": 0.01, "hdt_s": 2e-4}}``).
     threshold_sigma : float
         Without a threshold in ``detect_options``, the threshold method uses this many
@@ -276,6 +280,8 @@ def process(
         Part of the frame before each onset.
     spectrum_max_events : int, optional
         Average at most this many events per role (the first ones; the paper used 29).
+    peak_prominence_dB : float
+        Smallest prominence of a reported spectral peak (at most 5 per role).
     min_drop_Pa : float
         Smallest stress drop that counts as a jump (the paper resolves > 30 Pa).
     min_separation_s : float, optional
@@ -292,8 +298,9 @@ def process(
     precursor_window : (lo, hi), optional
         Window (axis units, relative to the jumps) whose mean activity is tested
         against the null stack; default the last quarter of the pre-jump window.
-    rms_window_s : float
-        Window of the HF RMS envelope stacked as a continuous feature.
+    rms_window_s : float, optional
+        Window of the HF RMS envelope stacked as a continuous feature; default a fifth of
+        an event-stack bin (in time), so the stacked envelope resolves the bins.
     n_boot, n_null, null_exclusion
         See :func:`aeproc.stacking.stack`.
     coincidence_tolerance_m : float
@@ -348,7 +355,8 @@ def process(
         done("detect")
     if "spectra" in steps:
         _spectra(res, by_role, window_s=dict(spectrum_window_s or {}),
-                 pretrigger_s=spectrum_pretrigger_s, max_events=spectrum_max_events)
+                 pretrigger_s=spectrum_pretrigger_s, max_events=spectrum_max_events,
+                 peak_prominence_dB=peak_prominence_dB)
         done("spectra")
     if "jumps" in steps:
         _jumps(res, by_role["force"], min_drop_Pa=min_drop_Pa, min_separation_s=min_separation_s,
@@ -402,7 +410,7 @@ def _detect(res: Results, by_role, *, method: str, options: dict,
         with _step(res, key):
             from aeproc.detect import detect
 
-            kw = dict(options.get(role, {}))
+            kw = {**_DETECT_DEFAULTS.get(role, {}), **options.get(role, {})}
             if method == "threshold" and "threshold_V" not in kw and "threshold_dBAE" not in kw:
                 kw["threshold_V"] = noise_threshold(by_role[role], k=threshold_sigma)
             res.settings.setdefault("detect_used", {})[role] = {"method": method, **kw}
@@ -417,7 +425,7 @@ def _detect(res: Results, by_role, *, method: str, options: dict,
 
 
 def _spectra(res: Results, by_role, *, window_s: dict, pretrigger_s: float,
-             max_events: int | None) -> None:
+             max_events: int | None, peak_prominence_dB: float) -> None:
     from obspy import Stream
 
     defaults = {"lf": 2e-3, "hf": 5e-4}
@@ -448,7 +456,8 @@ def _spectra(res: Results, by_role, *, window_s: dict, pretrigger_s: float,
             res.spectra[role] = avg
             res.spectrum_units[role] = first.unit
             f = first.freqs_Hz
-            res.peaks[role] = spectral_peaks(f, avg.mean, fmin_Hz=f[1], max_peaks=5)
+            res.peaks[role] = spectral_peaks(f, avg.mean, fmin_Hz=f[1],
+                                             min_prominence_dB=peak_prominence_dB, max_peaks=5)
 
 
 def _jumps(res: Results, force: list, *, min_drop_Pa: float, min_separation_s: float | None,
@@ -525,9 +534,14 @@ def _stacks(res: Results, by_role, *, rate, align, before, after, bins, precurso
                     res.significance[name] = res.stacks[name].significance(precursor)
     if by_role["hf"]:
         with _step(res, "stack:hf_rms"):
+            if rms_window_s is None:
+                rms_window_s = (before + after) / bins / scale / 5
+                res.settings["rms_window_s_used"] = rms_window_s
             env = rms_envelope(by_role["hf"][0], window_s=rms_window_s)
             env.stats.aeproc["unit"] = env.stats.aeproc.get("unit", "V")
             res.stacks["hf_rms"] = stack(env, res.jumps, name="hf_rms", **common)
+            if n_null:
+                res.significance["hf_rms"] = res.stacks["hf_rms"].significance(precursor)
     lf = res.catalogs.get("lf")
     if not rate:
         res.skipped["coincidence"] = "displacement rate unknown: the tolerance is a displacement"
