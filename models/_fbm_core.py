@@ -80,7 +80,7 @@ class _Thresholds:
             return self.lam * (-np.log(u)) ** (1.0 / self.m)
         if t.size and not (np.all(np.isfinite(t)) and t.min() > 0):
             bad = int(np.flatnonzero(~(np.isfinite(t) & (t > 0)))[0])
-            raise ValueError(f"thresholds must be finite and > 0, got {t[bad]!r} for fiber "
+            raise ValueError(f"thresholds must be finite and > 0, got {float(t[bad])!r} for fiber "
                              f"{int(fiber[bad])}, draw {int(k[bad])}")
         return t
 
