@@ -154,7 +154,7 @@ def event_spectra(
     window: Window = "hamming",
     scaling: Scaling = "amplitude",
     detrend: Literal["constant", "none"] = "constant",
-    batch_size: int = 256,
+    batch_size: int = 64,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Windowed one-sided amplitude spectra of many events in one record.
 
@@ -182,8 +182,9 @@ def event_spectra(
     detrend : {"constant", "none"}
         Remove each frame's mean before windowing.
     batch_size : int
-        Events transformed at once. Memory besides the output is about
-        ``batch_size * nfft * 24`` bytes; the result does not depend on it.
+        Events transformed at once (default 64, the fastest in ``benchmarks/bench_spectra.py``).
+        Memory besides the output is about ``batch_size * nfft * 24`` bytes; the result does
+        not depend on it.
 
     Returns
     -------
@@ -450,7 +451,7 @@ def trace_spectra(
     window: Window = "hamming",
     scaling: Scaling = "amplitude",
     detrend: Literal["constant", "none"] = "constant",
-    batch_size: int = 256,
+    batch_size: int = 64,
     index: Any = None,
 ) -> EventSpectra:
     """:func:`event_spectra` of one Trace; seconds become samples (rounded).

@@ -496,6 +496,11 @@ def b_value(
                                            maxc_correction=maxc_correction, gft_level=gft_level)
     else:
         method, mc_val = "fixed", float(mc)
+        if dm > 0 and abs(mc_val / dm - round(mc_val / dm)) > 1e-6:
+            raise AeprocError(
+                f"mc={mc!r} is not on the magnitude grid of bin_width={dm!r} (M_c is the lowest "
+                f"complete bin, e.g. {dm * round(mc_val / dm):g})"
+            )
     choice("estimator", estimator, ("aki_utsu", "tinti_mulargia"))
     b, n, ss = _aki(mags, mc_val, dm, estimator)
     se_sb = math.log(10) * b * b * math.sqrt(ss / (n * (n - 1)))

@@ -261,5 +261,7 @@ def test_empty_and_bad_catalogs():
         ccdfs(pd.DataFrame({"x": [1.0]}))
     with pytest.raises(AeprocError, match="only 1 magnitude"):
         b_value([1.0, 2.0], bin_width=0.05, mc=1.5)
+    with pytest.raises(AeprocError, match=r"not on the magnitude grid of bin_width=0\.3"):
+        b_value(np.arange(0, 3, 0.3), bin_width=0.3, mc=1.0)
     with pytest.raises(AeprocError, match="needs bin_width > 0"):
         b_value([1.0, 2.0], bin_width=0.0)
