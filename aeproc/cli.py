@@ -153,11 +153,98 @@ def _run_detect(args: argparse.Namespace) -> int:
     return 0
 
 
+def _add_process_options(p: argparse.ArgumentParser) -> None:
+    """Options of :func:`aeproc.pipeline.process` shared by ``report`` and ``stack``."""
+    g = p.add_argument_group("processing (see aeproc.pipeline.process)")
+    g.add_argument("--threshold-V-lf", type=float, help="LF detection threshold (V)")
+    g.add_argument("--threshold-V-hf", type=float, help="HF detection threshold (V)")
+    g.add_argument("--threshold-sigma", type=float, default=6.0,
+                   help="without a threshold: this many robust noise sigmas (6)")
+    g.add_argument("--min-drop-Pa", type=float, default=30.0,
+                   help="smallest stress drop counted as a jump, Pa (30)")
+    g.add_argument("--align", choices=("time", "displacement"), default=None,
+                   help="stack axis (default: displacement when the rate is known)")
+    g.add_argument("--before", type=float, default=None,
+                   help="stack window before the jump, in s or m (default 0.8 x median interval)")
+    g.add_argument("--after", type=float, default=None,
+                   help="stack window after the jump, in s or m (default 0.4 x median interval)")
+    g.add_argument("--bins", type=int, default=40, help="bins of the activity stacks (40)")
+    g.add_argument("--n-boot", type=int, default=1000, help="bootstrap resamples (1000)")
+    g.add_argument("--n-null", type=int, default=1000, help="null-stack realisations (1000)")
+    g.add_argument("--null-exclusion", type=float, default=0.0,
+                   help="keep null epochs this far from real jumps, s or m (0)")
+    g.add_argument("--seed", type=int, default=None, help="random seed (bootstrap, nulls)")
+    g.add_argument("--progress", action="store_true", help="show progress")
+
+
+def _process_kwargs(args: argparse.Namespace) -> dict:
+    opts = {role: {"threshold_V": v} for role, v in (("lf", args.threshold_V_lf),
+                                                     ("hf", args.threshold_V_hf)) if v}
+    return {"detect_options": opts, "threshold_sigma": args.threshold_sigma,
+            "min_drop_Pa": args.min_drop_Pa, "align": args.align, "stack_before": args.before,
+            "stack_after": args.after, "bins": args.bins, "n_boot": args.n_boot,
+            "n_null": args.n_null, "null_exclusion": args.null_exclusion, "rng": args.seed,
+            "progress": args.progress}
+
+
+def _print_skipped(results: object) -> None:
+    for key, why in sorted(results.skipped.items()):
+        print(f"  not computed: {key}: {why}")
+
+
+def _cmd_report(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "report", help="process an experiment and write the self-contained HTML report",
+        description="Detect LF/HF hits, find stress jumps, stack around them, fit energy "
+        "distributions and write ONE HTML file (figures embedded, opens offline). What cannot "
+        "be computed is listed in the report, not an error.")
+    p.add_argument("experiment", metavar="EXPERIMENT", help="experiment .toml")
+    p.add_argument("-o", "--output", required=True, metavar="REPORT_HTML", help="HTML to write")
+    _add_process_options(p)
+    p.set_defaults(func=_run_report)
+
+
+def _run_report(args: argparse.Namespace) -> int:
+    from aeproc.pipeline import process
+    from aeproc.report import report
+
+    results = process(args.experiment, **_process_kwargs(args))
+    out = report(results, args.output)
+    print(f"{results.name}: {len(results.jumps) if results.jumps is not None else 0} jumps, "
+          + ", ".join(f"{len(c)} {r.upper()} hits" for r, c in results.catalogs.items())
+          + f" -> {out}")
+    _print_skipped(results)
+    return 0
+
+
+def _cmd_stack(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "stack", help="stack stress and AE activity around stress jumps; write HDF5 or CSV",
+        description="Detect hits, find stress jumps and write the superposed-epoch stacks "
+        "(stress, LF/HF counts and energy, HF RMS) to .h5 (group stacks/, with units) or .csv.")
+    p.add_argument("experiment", metavar="EXPERIMENT", help="experiment .toml")
+    p.add_argument("-o", "--output", required=True, metavar="STACKS",
+                   help="file to write (.h5, .hdf5 or .csv)")
+    _add_process_options(p)
+    p.set_defaults(func=_run_stack)
+
+
+def _run_stack(args: argparse.Namespace) -> int:
+    from aeproc.pipeline import stack_experiment
+
+    results = stack_experiment(args.experiment, args.output, **_process_kwargs(args))
+    print(f"{len(results.stacks)} stacks over {len(results.jumps)} jumps -> {args.output}")
+    _print_skipped(results)
+    return 0
+
+
 _COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
     _cmd_info,
     _cmd_synth,
     _cmd_demo,
     _cmd_detect,
+    _cmd_report,
+    _cmd_stack,
 ]
 
 

@@ -589,3 +589,21 @@ def energy_statistics(energies_Vs: np.ndarray, *, min_tail: int = 50) -> dict[st
     fit = stats.fit_power_law(x, min_tail=max(5, min(min_tail, x.size // 2)))
     return {"n": int(x.size), "alpha": fit.alpha, "alpha_se": fit.alpha_se, "xmin": fit.xmin,
             "n_tail": fit.n_tail, "ks_D": fit.ks_D, "p_value": fit.p_value, "fit": fit}
+
+
+def stack_experiment(source: Any, out: str | os.PathLike[str], **process_kw: Any) -> Results:
+    """Run the steps the stacks need and write them (:func:`aeproc.stacking.save_stacks`).
+
+    ``.h5``/``.hdf5`` or ``.csv`` by extension, written atomically. Raises
+    :class:`~aeproc.errors.AeprocError` with the reasons when no stack could be computed
+    (the other skipped steps are in the returned ``Results.skipped``).
+    """
+    from aeproc.stacking import save_stacks
+
+    choice("stack file extension", Path(out).suffix.lower(), (".h5", ".hdf5", ".csv"))
+    res = process(source, steps=("detect", "jumps", "stacks"), **process_kw)
+    if not res.stacks:
+        why = "; ".join(f"{k}: {v}" for k, v in sorted(res.skipped.items()))
+        raise AeprocError(f"no stack could be computed ({why})")
+    save_stacks(res.stacks, out)
+    return res

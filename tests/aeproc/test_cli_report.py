@@ -1,0 +1,72 @@
+"""Tests of the ``aeproc report`` and ``aeproc stack`` subcommands."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from aeproc.cli import main
+from aeproc.stacking import load_stacks
+from tests.aeproc._experiment_fixture import make_experiment
+from tests.aeproc.test_report import _assert_self_contained, _parse
+
+FAST = ["--n-boot", "50", "--n-null", "50", "--seed", "3"]  # coarse bands: speed only
+
+
+@pytest.fixture(scope="module")
+def toml(tmp_path_factory):
+    return make_experiment(tmp_path_factory.mktemp("cli"), np.random.default_rng(4),
+                           duration_s=20.0).toml
+
+
+def test_report_command_writes_one_self_contained_html(toml, tmp_path, capsys):
+    out = tmp_path / "r.html"
+    assert main(["report", str(toml), "-o", str(out), *FAST]) == 0
+    line = capsys.readouterr().out
+    assert "synthetic-stick-slip" in line
+    assert str(out) in line
+    doc = _parse(out.read_text(encoding="utf-8"))
+    _assert_self_contained(doc)
+    assert sum(t == "img" for t, _ in doc.tags) == 6  # Figs. 7, 8, 9 (x2), 10, 11
+
+
+def test_stack_command_writes_hdf5_and_csv(toml, tmp_path, capsys):
+    h5 = tmp_path / "s.h5"
+    assert main(["stack", str(toml), "-o", str(h5), *FAST]) == 0
+    stacks = load_stacks(h5)
+    assert {"stress", "lf_counts", "hf_counts", "hf_energy", "hf_rms"} <= set(stacks)
+    assert stacks["stress"].unit == "Pa"
+    csv = tmp_path / "s.csv"
+    assert main(["stack", str(toml), "-o", str(csv), *FAST]) == 0
+    frame = pd.read_csv(csv)
+    # same seed, same data: the CSV holds the HDF5 stacks' means
+    sel = frame["stack"] == "hf_counts"
+    np.testing.assert_allclose(frame.loc[sel, "mean"], stacks["hf_counts"].mean, rtol=1e-12)
+    assert "stacks over" in capsys.readouterr().out
+
+
+def test_user_errors_exit_2_with_one_line(toml, tmp_path, capsys):
+    assert main(["stack", str(toml), "-o", str(tmp_path / "s.txt")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1
+    assert "must be one of: .h5, .hdf5, .csv" in err
+    assert main(["report", str(tmp_path / "missing.toml"), "-o", str(tmp_path / "r.html")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1
+    assert "missing.toml" in err
+    assert "Traceback" not in err
+
+
+def test_uncalibrated_force_report_says_so_and_stack_fails_clearly(tmp_path, capsys):
+    t = make_experiment(tmp_path / "e", np.random.default_rng(2), duration_s=10.0,
+                        calibrated=False)
+    out = tmp_path / "r.html"
+    assert main(["report", str(t.toml), "-o", str(out), *FAST]) == 0
+    assert "not computed: jumps" in capsys.readouterr().out
+    body = " ".join(_parse(out.read_text(encoding="utf-8")).text)
+    assert "What could not be computed" in body
+    assert "calibration" in body
+    assert main(["stack", str(t.toml), "-o", str(tmp_path / "s.h5"), *FAST]) == 2
+    assert "no stack could be computed" in capsys.readouterr().err
+    assert not (tmp_path / "s.h5").exists()
