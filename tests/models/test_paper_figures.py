@@ -114,15 +114,18 @@ def test_fig11a_class_rates_follow_the_prediction(rule):
     d = fig11a(N=N, rng=np.random.default_rng(5), rules=(rule,), n_strain_bins=24)
     c = d.by_rule[rule]
     dz = np.diff(d.strain_edges)
+    # Range-rule strong breaks cluster (they need a low bundle maximum): over 20 seeds at
+    # N = 3000 their count has variance/mean = 2.05, so their variances are doubled.
+    over = {"strong": 2.0 if rule == "range" else 1.0, "weak": 1.0}
     for cls, sim, pred, sq in (("strong", c.strong_rate, c.strong_rate_predicted,
                                 c.strong_energy_per_bin_sq),
                                ("weak", c.weak_rate, c.weak_rate_predicted,
                                 c.weak_energy_per_bin_sq)):
-        ok, chi2, dof = _chi2_ok(sim * dz * N, pred * dz * N, sq)
+        ok, chi2, dof = _chi2_ok(sim * dz * N, pred * dz * N, over[cls] * sq)
         assert ok, (cls, chi2, dof)
-    # number of strong breaks: Poisson-like, 5σ
+    # number of strong breaks: 5σ with the (over)dispersion above
     n_pred = N * c.prediction.events_per_bin([0.0, 6.0], fiber_class="strong")[0]
-    assert abs(c.n_strong - n_pred) < 5 * math.sqrt(n_pred) + 1
+    assert abs(c.n_strong - n_pred) < 5 * math.sqrt(over["strong"] * n_pred) + 1
     # onset of strong release lies after the stress peak (the paper's "delayed onset")
     assert c.onset_strain() > d.stress_peak_strain
     assert c.first_strong_strain > d.stress_peak_strain
