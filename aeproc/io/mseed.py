@@ -130,18 +130,18 @@ def _rejoin(stream: Stream) -> Stream:
         groups.setdefault(tr.id, []).append(tr)
     for pieces in groups.values():
         pieces.sort(key=lambda t: t.stats.starttime.ns)
-        run = [pieces[0]]
+        run, n = [pieces[0]], len(pieces[0].data)
         for tr in pieces[1:]:
             head = run[0]
-            n = sum(t.stats.npts for t in run)
             fs = head.stats.sampling_rate
             expected = onset_ns_from(head.stats.starttime.ns, n, fs=fs)
             if (tr.stats.sampling_rate == fs and tr.data.dtype == head.data.dtype
                     and abs(tr.stats.starttime.ns - expected) <= MSEED_TIME_RESOLUTION_NS):
                 run.append(tr)
+                n += len(tr.data)
             else:
                 out.append(_concat(run))
-                run = [tr]
+                run, n = [tr], len(tr.data)
         out.append(_concat(run))
     return Stream(out)
 

@@ -1,0 +1,133 @@
+"""Speed of the readers and writers of aeproc.io (float32 record at 5 MHz).
+
+Tables:
+
+1. Write and read throughput (MS/s = 10⁶ samples per second) of one float32 record for the
+   aeproc HDF5 layout (uncompressed, lzf, gzip) against MiniSEED through plain ObsPy
+   (FLOAT32 records, 4096 B) measured in the same run; ratio = read MS/s / MiniSEED read
+   MS/s; file size; peak Python memory (tracemalloc) while reading; and whether the round
+   trip is sample-exact (same samples and one trace with the exact start) — MiniSEED at
+   5 MHz is not (docs/formats.md).
+2. Vallen tradb decoding: float32 (default) against float64 and raw int16 on the real
+   bearing.tradb (2.45 MS, FLAC), when ../shared/data/vallen is present.
+
+Usage::
+
+    .venv/bin/python benchmarks/bench_io.py [--quick]
+"""
+
+from __future__ import annotations
+
+import sys
+import tempfile
+import time
+import tracemalloc
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from obspy import Stream, Trace, UTCDateTime
+
+from aeproc.io.hdf5 import read_stream, write_stream
+from aeproc.io.mseed import read_mseed
+
+
+def _timed(fn, repeat):
+    best, out = np.inf, None
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        out = fn()
+        best = min(best, time.perf_counter() - t0)
+    return best, out
+
+
+def _peak_mb(fn):
+    tracemalloc.start()
+    fn()
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    return peak / 2**20
+
+
+def _record(n, rng):
+    x = (rng.normal(size=n) * 1e-3).astype(np.float32)
+    t0 = UTCDateTime(ns=1_700_000_000_000_000_200)  # not a whole µs
+    return Stream([Trace(x, header={"network": "XX", "station": "AE", "channel": "HF1",
+                                    "sampling_rate": 5e6, "starttime": t0})])
+
+
+def _exact(st, ref):
+    return (len(st) == 1 and st[0].stats.starttime.ns == ref[0].stats.starttime.ns
+            and np.array_equal(st[0].data, ref[0].data))
+
+
+def table_formats(quick: bool) -> str:
+    import obspy
+
+    rng = np.random.default_rng(1)
+    n = 2_000_000 if quick else 20_000_000
+    repeat = 1 if quick else 3
+    st = _record(n, rng)
+    rows = []
+    with tempfile.TemporaryDirectory() as d:
+        d = Path(d)
+        ms = d / "x.mseed"
+        t_w, _ = _timed(lambda: st.write(str(ms), format="MSEED", encoding="FLOAT32",
+                                         reclen=4096), repeat)
+        t_r, back = _timed(lambda: obspy.read(str(ms)), repeat)
+        base = n / t_r / 1e6
+        rows.append(("MiniSEED via obspy.read (baseline)", n / t_w / 1e6, base, 1.0,
+                     ms.stat().st_size / 2**20, _peak_mb(lambda: obspy.read(str(ms))),
+                     _exact(back, st)))
+        t_r2, back2 = _timed(lambda: read_mseed(ms), repeat)
+        rows.append(("MiniSEED via aeproc read_mseed (rejoin)", float("nan"), n / t_r2 / 1e6,
+                     n / t_r2 / 1e6 / base, ms.stat().st_size / 2**20,
+                     _peak_mb(lambda: read_mseed(ms)), _exact(back2, st)))
+        for comp in (None, "lzf", "gzip"):
+            p = d / f"x_{comp}.h5"
+            t_w, _ = _timed(lambda p=p, comp=comp: write_stream(st, p, compression=comp), repeat)
+            t_r, back = _timed(lambda p=p: read_stream(p), repeat)
+            rows.append((f"HDF5 compression={comp}", n / t_w / 1e6, n / t_r / 1e6,
+                         n / t_r / 1e6 / base, p.stat().st_size / 2**20,
+                         _peak_mb(lambda p=p: read_stream(p)), _exact(back, st)))
+    lines = [f"### Write/read of one float32 record, {n / 1e6:g} MS at 5 MHz",
+             "", "| format | write MS/s | read MS/s | read ratio | file MB | read peak MB |"
+             " sample-exact |", "|---|---|---|---|---|---|---|"]
+    for name, w, r, ratio, size, peak, exact in rows:
+        lines.append(f"| {name} | {w:.0f} | {r:.0f} | {ratio:.2f} | {size:.1f} | {peak:.0f} |"
+                     f" {'yes' if exact else 'no'} |")
+    return "\n".join(lines)
+
+
+def table_vallen(quick: bool) -> str:
+    from aeproc.io.vallen import read_tradb
+
+    p = Path(__file__).resolve().parents[2] / "shared" / "data" / "vallen" / "bearing.tradb"
+    if not p.is_file():
+        return f"### Vallen tradb decoding\n\n(skipped: {p} not found)"
+    repeat = 1 if quick else 3
+    read_tradb(p)  # warm-up: imports, FLAC codec, pridb look-up
+    rows = []
+    base = None
+    for dtype in ("float32", "float64", "int16"):
+        t, st = _timed(lambda dtype=dtype: read_tradb(p, dtype=dtype), repeat)
+        rate = st[0].stats.npts / t / 1e6
+        base = base or rate
+        rows.append(f"| {dtype} | {rate:.1f} | {rate / base:.2f} | "
+                    f"{_peak_mb(lambda dtype=dtype: read_tradb(p, dtype=dtype)):.0f} |")
+    return "\n".join(["### Vallen bearing.tradb (490 FLAC blocks, 2.45 MS)", "",
+                      "| dtype | MS/s | ratio to float32 | peak MB |", "|---|---|---|---|",
+                      *rows])
+
+
+def main(quick: bool = False) -> str:
+    """Run the benchmark; return (and print) the markdown tables."""
+    text = "\n\n".join([table_formats(quick), table_vallen(quick)])
+    print(text)
+    return text
+
+
+if __name__ == "__main__":
+    main(quick="--quick" in sys.argv)
