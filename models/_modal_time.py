@@ -61,14 +61,15 @@ def _combine(states, om, c, g, force, quantity) -> np.ndarray:
     return g @ acc
 
 
-def _live(g: np.ndarray) -> np.ndarray:
+def live_modes(g: np.ndarray) -> np.ndarray:
+    """Indices of modes whose gain ``φ_o φ_i`` is not a round-off zero (> 1e-14 of the max)."""
     scale = np.max(np.abs(g)) if g.size else 0.0
     return np.flatnonzero(np.abs(g) > 1e-14 * scale) if scale > 0 else np.array([], int)
 
 
 def piecewise_linear(om, c, g, x, h, quantity) -> np.ndarray:
     """Exact response to a force linear between samples, zero state at ``t = 0``."""
-    keep = _live(g)
+    keep = live_modes(g)
     om, c, g = om[keep], c[keep], g[keep]
     n = x.size
     if om.size == 0:
@@ -94,7 +95,7 @@ def piecewise_linear(om, c, g, x, h, quantity) -> np.ndarray:
 
 def impulse(om, c, g, h, n, quantity) -> np.ndarray:
     """Exact unit-impulse response: ``y(0+) = (0, 1)``, then free vibration."""
-    keep = _live(g)
+    keep = live_modes(g)
     om, c, g = om[keep], c[keep], g[keep]
     if om.size == 0:
         return np.zeros(n)
@@ -108,7 +109,7 @@ def impulse(om, c, g, h, n, quantity) -> np.ndarray:
 
 def half_sine(om, c, g, F0, T, h, n, quantity) -> np.ndarray:
     """Exact response to ``F0 sin(π t/T)`` on ``[0, T]`` (zero after), zero initial state."""
-    keep = _live(g)
+    keep = live_modes(g)
     om, c, g = om[keep], c[keep], g[keep]
     t = np.arange(n) * h
     force = np.where(t <= T, F0 * np.sin(np.pi * np.clip(t, 0, T) / T), 0.0)

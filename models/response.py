@@ -78,9 +78,9 @@ def _modal_terms(structure, input_dof, output_dof, n_modes):
 
 def _check_finite_at(omega_r, c_r, gain, w):
     """Raise if an undamped mode with a non-zero contribution is hit at its resonance."""
-    scale = np.max(np.abs(gain)) if gain.size else 0.0
-    live = (c_r == 0) & (np.abs(gain) > 1e-14 * scale)
-    for r in np.flatnonzero(live):
+    for r in _mt.live_modes(gain):
+        if c_r[r] != 0:
+            continue
         hit = np.abs(w**2 - omega_r[r] ** 2) <= 1e-12 * max(omega_r[r] ** 2, 1e-300)
         if np.any(hit):
             raise ValueError(
@@ -163,8 +163,10 @@ def frf(
         return _scale(H, w, kind).reshape(f.shape)
     om, c, g, i, o = _modal_terms(structure, input_dof, output_dof, n_modes)
     _check_finite_at(om, c, g, w)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        H = (g[None, :] / (om[None, :] ** 2 - w[:, None] ** 2 + 1j * w[:, None] * c)).sum(1)
+    H = np.zeros(w.size, dtype=complex)
+    w2 = w * w
+    for r in _mt.live_modes(g):  # one mode at a time: 1-D temporaries, skips zero gains
+        H += g[r] / ((om[r] ** 2 - w2) + 1j * (c[r] * w))
     if residual and om.size < structure.n_dof:
         H = H + _residual(structure, om, g, i, o)
     return _scale(H, w, kind).reshape(f.shape)
@@ -209,8 +211,8 @@ def _direct(structure, w: np.ndarray, i: int, o: int) -> np.ndarray:
 
 # -- time domain -------------------------------------------------------------------------
 def _warn_alias(om: np.ndarray, g: np.ndarray, fs: float) -> None:
-    scale = np.max(np.abs(g)) if g.size else 0.0
-    lost = np.flatnonzero((om / (2 * np.pi) > fs / 2) & (np.abs(g) > 1e-14 * scale))
+    live = _mt.live_modes(g)
+    lost = live[om[live] / (2 * np.pi) > fs / 2]
     if lost.size:
         names = ", ".join(f"mode {r} ({om[r] / (2 * np.pi):.4g} Hz)" for r in lost)
         warnings.warn(
@@ -233,7 +235,7 @@ def ringdown_samples(structure, *, fs: float, tol: float = 1e-8, input_dof=None,
     c = m.damping_per_s
     if input_dof is not None and output_dof is not None:
         g = m.shapes[_dof(structure, output_dof)] * m.shapes[_dof(structure, input_dof)]
-        c = c[np.abs(g) > 1e-14 * np.max(np.abs(g))]
+        c = c[_mt.live_modes(g)]
     if np.any(c <= 0):
         raise ValueError("an undamped mode never rings down; the FFT method needs damping in "
                          "every contributing mode — use method='modal'")

@@ -221,3 +221,21 @@ def test_half_sine_spectrum_matches_dft_of_time_response():
                                      output_dof=OUT)
     np.testing.assert_allclose(Y2, frf(ZIG, f2, input_dof=IN, output_dof=OUT) / fs,
                                rtol=1e-14)  # a unit sample's DFT is 1
+
+
+def test_zero_modes_in_time_and_frequency():
+    # straight chain, k_t = 0: a transverse force moves only its sphere, as a free mass
+    s = force_chain(6, contact_force_N=0.1, tangential="none")
+    m = s.masses_kg[2]
+    fs, n, F = 1e6, 200, 1e-3
+    x = respond(s, np.full(n, F), fs=fs, input_dof=(2, "x"), output_dof=(2, "x"))
+    t = np.arange(n) / fs
+    # exact for a constant force: x = F t² / (2 m); 1e-9 round-off of the recursion
+    np.testing.assert_allclose(x, F * t**2 / (2 * m), rtol=1e-9, atol=1e-22)
+    other = respond(s, np.full(n, F), fs=fs, input_dof=(2, "x"), output_dof=(3, "x"))
+    assert np.max(np.abs(other)) <= 1e-12 * np.max(np.abs(x))  # decoupled neighbours
+    H = frf(s, [1e3, 1e4], input_dof=(2, "x"), output_dof=(2, "x"))
+    np.testing.assert_allclose(H, -1 / (m * (2 * np.pi * np.array([1e3, 1e4])) ** 2),
+                               rtol=1e-12)
+    with pytest.raises(ValueError, match="undamped"):
+        frf(s, [0.0], input_dof=(2, "x"), output_dof=(2, "x"))  # static: infinite
