@@ -27,7 +27,7 @@ SAMPLE = "glass-4mm-60kPa"
 
 #: How the shipped sample's scene differs from its preset (kept small: a few MB).
 SAMPLE_CHANGES: dict[str, Any] = {
-    "scene": {"duration_s": 12.0},
+    "scene": {"duration_s": 10.0},
     "sensors": {"PZT": {"fs_Hz": 500e3, "lsb_V": 2.0**-12},
                 "ACC": {"lsb_V": 2.0**-16}, "FORCE": {"lsb_V": 2.0**-16}},
 }
@@ -81,18 +81,23 @@ def _detect_options(scene: Any) -> dict[str, dict[str, float]]:
 
 
 def _min_drop_Pa(scene: Any) -> float:  # noqa: N802 - unit suffix
-    """Jump size threshold: half the stress drop of a break at the mean strong threshold.
+    """Jump size threshold: 0.8 × the stress drop of a break at the strong-class boundary.
 
-    A range-rule strong break has t > 0.9 t_max ≈ 0.9 λ (ln N)^{1/m}; take half of that
-    drop, which stays well above the force noise of the presets.
+    The boundary threshold is the Weibull ``strong_fraction`` upper quantile
+    ``λ (−ln q)^{1/m}`` (quantile rule) or ``range_factor · λ (ln N)^{1/m}`` (range rule,
+    with the typical largest threshold of N draws); a break of threshold t drops the
+    stress by ``t · stress_scale_Pa``.
     """
     import math
 
     from aeproc.synth import stress_scale_Pa
 
     b = scene.bundle
-    t_strong = b.range_factor * b.lam * math.log(b.N) ** (1.0 / b.m)
-    return 0.5 * t_strong * stress_scale_Pa(scene)
+    if b.rule == "quantile":
+        t_strong = b.lam * (-math.log(b.strong_fraction)) ** (1.0 / b.m)
+    else:
+        t_strong = b.range_factor * b.lam * math.log(max(b.N, 2)) ** (1.0 / b.m)
+    return 0.8 * t_strong * stress_scale_Pa(scene)
 
 
 def _headline(results: Any) -> dict[str, str]:

@@ -760,7 +760,8 @@ class Scene:
         from aeproc._util import atomic_path
 
         with atomic_path(path) as tmp:
-            tmp.write_text(f"# aeproc scene (from {self.origin})\n" + tomli_w.dumps(self.to_dict()))
+            tmp.write_text(f"# aeproc scene {self.name!r} (see aeproc.scene for every key)\n"
+                           + tomli_w.dumps(self.to_dict()))
         return Path(path)
 
     def updated(self, changes: Mapping[str, Any]) -> Scene:

@@ -229,8 +229,9 @@ def write(result: SynthResult, out_dir: str | os.PathLike[str], *,
           compression: str | None = None) -> dict[str, Path]:
     """Write a :class:`SynthResult` into ``out_dir``; every file atomically.
 
-    Files: ``waveforms.h5`` (aeproc HDF5 layout: float samples and int64 ns start times,
-    exact at MHz rates, which MiniSEED's start-time resolution is not), ``truth.h5`` and
+    Files: ``waveforms.h5`` (aeproc HDF5 layout: samples and int64 ns start times, exact
+    for every rate; MiniSEED is sample-exact only for whole-µs periods — 500 kHz and 1 MHz,
+    not the force sensor's 1 620 Hz, see ``docs/formats.md``), ``truth.h5`` and
     ``sources.h5`` (``aeproc.catalog.save``), ``experiment.toml``, ``scene.toml``.
     """
     from aeproc import catalog
