@@ -27,7 +27,8 @@ Detection algorithm (:func:`find_drops`)
    last sample before it still above ``before line − 10 % drop``, the end the first sample from
    it below ``after line + 10 % drop`` (the 10–90 % convention of rise times).
    ``duration_s = (end − onset)/fs``; an instantaneous drop has ``end = onset + 1``.
-5. Jumps with ``drop_Pa < min_drop_Pa`` are discarded.
+5. Candidates with ``drop_Pa < min_drop_Pa`` are discarded and the survivors re-measured
+   (their level fits may now reach further), until none is discarded.
 
 Loading phase (:func:`classify_loading`, the paper's Fig. 7)
 -------------------------------------------------------------
@@ -260,6 +261,22 @@ def find_drops(
     first = np.r_[True, gaps >= sep]  # merge candidates closer than the minimum separation
     a = starts[first]
     b = np.maximum.reduceat(stops, np.flatnonzero(first))
+    # Levels are fitted up to the neighbouring candidates; a rejected candidate must not cut a
+    # neighbour's fit short (short fits are noisy and would pass noise as drops), so measure,
+    # reject, and re-measure the survivors until none is rejected.
+    keep = np.ones(a.size, dtype=bool)
+    while True:
+        d = _measure(s, D, a[keep], b[keep], W)
+        ok = np.isfinite(d.before_Pa) & (d.drop_Pa >= min_drop)
+        if ok.all():
+            return d
+        keep[np.flatnonzero(keep)[~ok]] = False
+        if not keep.any():
+            return empty
+
+
+def _measure(s: np.ndarray, D: np.ndarray, a: np.ndarray, b: np.ndarray, W: int) -> Drops:
+    """Levels, onset and end of the candidates ``[a, b)`` (steps 3 and 4 of the algorithm)."""
     onsets, ends, before, after = [], [], [], []
     for k in range(a.size):
         lo_b = b[k - 1] if k > 0 else 0
@@ -268,12 +285,14 @@ def find_drops(
         idx = np.arange(lo, hi)
         pre = _poly_at(s, max(lo_b, lo - W), lo, idx, 2)  # loading may curve (plastic phase)
         post = _poly_at(s, hi, min(hi_a, hi + W), idx, 1)  # reloading starts straight (jamming)
-        if not (np.isfinite(pre).all() and np.isfinite(post).all()):
-            continue
         drop = float(np.median(pre - post))
-        if drop <= 0:
-            continue
         h = int(np.argmax(D[lo:hi]))  # the step: first sample after the largest box-mean drop
+        if not np.isfinite(drop) or drop <= 0:
+            onsets.append(lo + h)
+            ends.append(lo + h)
+            before.append(np.nan)
+            after.append(np.nan)
+            continue
         up = np.flatnonzero(s[lo : lo + h] >= (pre - 0.1 * drop)[:h])
         dn = np.flatnonzero(s[lo + h : hi] <= (post + 0.1 * drop)[h:])
         on = lo + (int(up[-1]) if up.size else max(h - 1, 0))
@@ -282,10 +301,8 @@ def find_drops(
         ends.append(en)
         before.append(float(pre[on - lo]))
         after.append(float(post[en - lo]))
-    d = Drops(np.asarray(onsets, dtype=np.int64), np.asarray(ends, dtype=np.int64),
-              np.asarray(before), np.asarray(after))
-    ok = d.drop_Pa >= min_drop
-    return Drops(d.onset[ok], d.end[ok], d.before_Pa[ok], d.after_Pa[ok])
+    return Drops(np.asarray(onsets, dtype=np.int64), np.asarray(ends, dtype=np.int64),
+                 np.asarray(before, dtype=np.float64), np.asarray(after, dtype=np.float64))
 
 
 def _slope(s: np.ndarray, lo: int, hi: int) -> float:
