@@ -77,17 +77,25 @@ def _modal_terms(structure, input_dof, output_dof, n_modes):
 
 
 def _check_finite_at(omega_r, c_r, gain, w):
-    """Raise if an undamped mode with a non-zero contribution is hit at its resonance."""
+    """Raise if a contributing mode is evaluated where its term is infinite.
+
+    That is an undamped mode at its resonance, or a zero (rigid/mechanism) mode at 0 Hz.
+    """
     for r in _mt.live_modes(gain):
-        if c_r[r] != 0:
-            continue
         hit = np.abs(w**2 - omega_r[r] ** 2) <= 1e-12 * max(omega_r[r] ** 2, 1e-300)
-        if np.any(hit):
+        hit &= c_r[r] * w == 0
+        if not np.any(hit):
+            continue
+        if omega_r[r] == 0:
             raise ValueError(
-                f"the response is infinite: mode {r} ({omega_r[r] / (2 * np.pi):.6g} Hz) is "
-                "undamped (ζ = 0) and a requested frequency is its resonance; add damping "
-                "(e.g. ModalDamping(1e-6)) or leave out that frequency"
+                f"the response is infinite: mode {r} is a zero (rigid or mechanism) mode and "
+                "0 Hz is requested; fix more particles, give k_t > 0, or leave out 0 Hz"
             )
+        raise ValueError(
+            f"the response is infinite: mode {r} ({omega_r[r] / (2 * np.pi):.6g} Hz) is "
+            "undamped (ζ = 0) and a requested frequency is its resonance; add damping "
+            "(e.g. ModalDamping(1e-6)) or leave out that frequency"
+        )
 
 
 def _scale(H: np.ndarray, w: np.ndarray, kind: str) -> np.ndarray:
@@ -233,9 +241,14 @@ def ringdown_samples(structure, *, fs: float, tol: float = 1e-8, input_dof=None,
     fs = positive("fs", fs)
     m = structure.modes()
     c = m.damping_per_s
+    om = m.omega_rad_s
     if input_dof is not None and output_dof is not None:
         g = m.shapes[_dof(structure, output_dof)] * m.shapes[_dof(structure, input_dof)]
-        c = c[_mt.live_modes(g)]
+        live = _mt.live_modes(g)
+        c, om = c[live], om[live]
+    if np.any(om == 0):
+        raise ValueError("a zero (rigid or mechanism) mode never rings down (its displacement "
+                         "drifts), so the FFT would wrap around — use method='modal'")
     if np.any(c <= 0):
         raise ValueError("an undamped mode never rings down; the FFT method needs damping in "
                          "every contributing mode — use method='modal'")

@@ -237,5 +237,10 @@ def test_zero_modes_in_time_and_frequency():
     H = frf(s, [1e3, 1e4], input_dof=(2, "x"), output_dof=(2, "x"))
     np.testing.assert_allclose(H, -1 / (m * (2 * np.pi * np.array([1e3, 1e4])) ** 2),
                                rtol=1e-12)
-    with pytest.raises(ValueError, match="undamped"):
+    with pytest.raises(ValueError, match=r"zero \(rigid or mechanism\) mode and 0 Hz"):
         frf(s, [0.0], input_dof=(2, "x"), output_dof=(2, "x"))  # static: infinite
+    sr = s.with_damping(RayleighDamping(alpha_per_s=100.0))  # damped, still infinite at 0 Hz
+    with pytest.raises(ValueError, match=r"zero \(rigid or mechanism\) mode and 0 Hz"):
+        frf(sr, [0.0, 1e3], input_dof=(2, "x"), output_dof=(2, "x"), method="direct")
+    with pytest.raises(ValueError, match="never rings down"):
+        respond(sr, np.ones(50), fs=fs, input_dof=(2, "x"), output_dof=(2, "x"), method="fft")
