@@ -71,6 +71,7 @@ __all__ = [
     "displacement_m",
     "find",
     "find_drops",
+    "noise_rms_Pa",
     "shear_stress",
 ]
 
@@ -379,6 +380,24 @@ def classify_loading(
 # --------------------------------------------------------------------------- Trace layer
 
 
+def noise_rms_Pa(stress_Pa: Any) -> float:  # noqa: N802 - unit suffix
+    """Robust white-noise rms of a stress record: 1.4826 · MAD(diff) / √2.
+
+    First differences remove the loading trend; the median ignores the (sparse) jumps.
+
+    Examples
+    --------
+    >>> x = np.random.default_rng(0).normal(scale=10.0, size=100_000) + np.arange(100_000)
+    >>> round(noise_rms_Pa(x))
+    10
+    """
+    d = np.diff(np.asarray(stress_Pa, dtype=np.float64))
+    if d.size == 0:
+        return 0.0
+    return float(1.4826 * np.median(np.abs(d - np.median(d))) / np.sqrt(2))
+
+
+
 def find(
     stress_trace: Trace,
     *,
@@ -445,6 +464,15 @@ def find(
         s = finite_array("stress_Pa", stress_trace.data, ndim=1)
     except ValueError as exc:
         raise AeprocError(f"trace {stress_trace.id}: {exc}") from None
+    noise = noise_rms_Pa(s)
+    if noise > 0 and min_drop_Pa < 1.5 * noise:
+        import warnings
+
+        warnings.warn(
+            f"trace {stress_trace.id}: min_drop_Pa={min_drop_Pa:g} is below 1.5× the noise rms "
+            f"(≈ {noise:.3g} Pa from sample differences): expect noise to pass as jumps",
+            stacklevel=2,
+        )
     d = find_drops(s, fs=fs, min_drop_Pa=min_drop_Pa, window_samples=L,
                    min_separation_samples=sep, level_samples=W,
                    trigger_fraction=trigger_fraction, hysteresis=hysteresis)
@@ -472,7 +500,7 @@ def find(
         "min_separation_s": float(min_separation_s), "window_s": float(window_s),
         "level_window_s": float(level_window_s), "trigger_fraction": float(trigger_fraction),
         "hysteresis": float(hysteresis), "plastic_slope_ratio": float(plastic_slope_ratio),
-        "displacement_rate_m_per_s": rate,
+        "displacement_rate_m_per_s": rate, "noise_rms_Pa": noise,
     })
     log.info("trace %s: %d stress jumps ≥ %g Pa", stress_trace.id, len(df), min_drop_Pa)
     return df

@@ -431,12 +431,12 @@ def magnitude_of_completeness(
     k = np.round(mags / dm).astype(np.int64)
     bins, counts = np.unique(k, return_counts=True)
     if method == "maxc":
-        return float(bins[np.argmax(counts)] * dm + maxc_correction)
+        return round(float(bins[np.argmax(counts)] * dm + maxc_correction), 12)
     level = in_range("gft_level", gft_level, 0, 1, closed="right")
     min_events = positive_int("min_events", min_events, minimum=2)
     best, best_r = None, -np.inf
     for kc in bins:
-        mc = kc * dm
+        mc = round(float(kc * dm), 12)
         sel = bins >= kc
         n_c = int(counts[sel].sum())
         if n_c < min_events or sel.sum() < 2:

@@ -124,6 +124,14 @@ def test_none_in_pure_noise(rng):
     assert list(jumps.columns) == list(JUMP_COLUMNS)  # empty, but with its columns
 
 
+def test_warns_when_min_drop_is_below_the_noise(rng):
+    x = rng.normal(scale=SIGMA, size=20_000) + np.linspace(0, 500, 20_000)
+    with pytest.warns(UserWarning, match=r"below 1\.5× the noise rms \(≈ (9\.9|10)"):
+        jumps = find(_trace(x), min_drop_Pa=SIGMA)
+    # robust noise estimate: 1.4826·MAD of differences/√2 has ~1 % scatter at n = 20 000
+    assert jumps.attrs["noise_rms_Pa"] == pytest.approx(SIGMA, rel=0.05)
+
+
 def test_clean_step_levels_are_exact_and_onset_ns_exact():
     s = np.r_[np.linspace(0, 100, 2000), np.linspace(20, 120, 2000)]  # drop of 80 Pa
     start = UTCDateTime(ns=1_403_784_000_123_456_789)
