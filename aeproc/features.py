@@ -33,7 +33,7 @@ import pandas as pd
 
 from aeproc.chunking import read_block
 from aeproc.errors import AeprocError
-from aeproc.hits import HitWindows, amplitude_dBAE, check_fs, crossing_mask
+from aeproc.hits import HitWindows, amplitude_dBAE, check_fs
 
 #: Default partial-power bands in kHz (the sensor bands of the paper's set-up).
 DEFAULT_BANDS_KHZ: tuple[tuple[float, float], ...] = ((0, 100), (100, 200), (200, 400), (400, 1000))
@@ -179,7 +179,7 @@ def hit_features(
     pp = np.empty((len(bands), n))
 
     for k0, k1, lo, hi in _batches(windows, int(batch_samples)):
-        block = read_block(x, lo, hi, name=name).astype(np.float64, copy=False)
+        block = read_block(x, lo, hi, name=name)  # as stored; only hit samples go to float64
         s = windows.trigger[k0:k1] - lo
         e = windows.end[k0:k1] - lo
         p = windows.peak[k0:k1] - lo
@@ -187,19 +187,20 @@ def hit_features(
         lengths = e - s + 1
         # hit samples of all hits in the batch, concatenated (a loop over hits, not samples)
         bounds = zip(s.tolist(), e.tolist(), strict=True)
-        seg = np.concatenate([block[a : b + 1] for a, b in bounds])
+        seg = np.concatenate([block[a : b + 1] for a, b in bounds]).astype(np.float64)
         off = np.concatenate(([0], np.cumsum(lengths)))
-        amp[k0:k1] = np.abs(block[p])
+        amp[k0:k1] = np.abs(block[p].astype(np.float64))
         ss[k0:k1] = _segment_sums(np.abs(seg), off) / fs
         en[k0:k1] = _segment_sums(seg * seg, off) / fs
         pre_bounds = zip(st.tolist(), s.tolist(), strict=True)
-        pre = np.concatenate([block[a:b] for a, b in pre_bounds])
+        pre = np.concatenate([block[a:b] for a, b in pre_bounds]).astype(np.float64)
         pre_len = s - st
         pre_sq = _segment_sums(pre**2, np.concatenate(([0], np.cumsum(pre_len))))
         with np.errstate(invalid="ignore", divide="ignore"):
             noise[k0:k1] = np.where(pre_len > 0, np.sqrt(pre_sq / np.maximum(pre_len, 1)), np.nan)
         if threshold_V is not None:
-            counts[k0:k1], c2p[k0:k1] = _counts(block, s, e, p, threshold_V)
+            before = np.where(s > 0, block[np.maximum(s - 1, 0)].astype(np.float64), -np.inf)
+            counts[k0:k1], c2p[k0:k1] = _counts(seg, off, before, p - s, threshold_V)
         fpeak[k0:k1], fcent[k0:k1], pp[:, k0:k1] = _spectral(
             seg, off, fs=fs, bands=bands, window=spectrum_window, nfft=nfft
         )
@@ -232,15 +233,20 @@ def hit_features(
 
 
 def _counts(
-    block: np.ndarray, s: np.ndarray, e: np.ndarray, p: np.ndarray, threshold_V: float
+    seg: np.ndarray, off: np.ndarray, before: np.ndarray, peak: np.ndarray, threshold_V: float
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Positive crossings ``x[i-1] < thr ≤ x[i]`` for ``i`` in ``[s, e]`` and ``[s, p]``."""
-    above = block >= threshold_V if block.dtype == np.float64 else crossing_mask(block, threshold_V)
-    up = np.zeros(len(block), dtype=np.int64)
-    up[1:] = above[1:] & ~above[:-1]
-    up[0] = above[0]  # a block starting above threshold: only possible at the record start
-    cs = np.concatenate(([0], np.cumsum(up)))
-    return cs[e + 1] - cs[s], cs[p + 1] - cs[s]
+    """Positive crossings ``x[i-1] < thr ≤ x[i]`` in each hit, and up to its peak.
+
+    ``seg`` holds the hits' samples (float64, exact copies of the record's values)
+    concatenated at ``off``; ``before`` the sample before each trigger (``-inf`` at
+    the record start); ``peak`` the peak's offset from the trigger.
+    """
+    above = seg >= threshold_V  # float64 against the float64 threshold: exact
+    prev = np.empty_like(above)
+    prev[1:] = above[:-1]
+    prev[off[:-1]] = before >= threshold_V
+    cs = np.concatenate(([0], np.cumsum(above & ~prev)))
+    return cs[off[1:]] - cs[off[:-1]], cs[off[:-1] + peak + 1] - cs[off[:-1]]
 
 
 def _taper(kind: str, m: int) -> np.ndarray:

@@ -163,6 +163,12 @@ def characteristic(
     True
     """
     n = source_length(x, name=name)
+    if chunk_samples is None or chunk_samples >= n:  # one block: ObsPy's array itself
+        return next(
+            iter_characteristic(x, nsta=nsta, nlta=nlta, method=method, chunk_samples=None,
+                                warmup_lta=warmup_lta, progress=progress, name=name),
+            (0, np.empty(0)),
+        )[1]  # fmt: skip
     out = np.empty(n, dtype=np.float64)
     for lo, cf in iter_characteristic(
         x,

@@ -1,0 +1,304 @@
+"""Speed, memory and fidelity of hit detection on a long record (aeproc.detect).
+
+Record: 3·10⁸ float32 samples (1 MHz × 300 s; ``--quick``: 30 s), Gaussian noise
+with decaying 150 kHz bursts, written once as aeproc HDF5 (``aeproc.io.hdf5``)
+and once as MiniSEED (FLOAT32, for the baseline).
+
+Tables:
+
+1. Pipeline throughput and peak memory, each in its own subprocess (peak RSS from
+   ``resource.getrusage(RUSAGE_SELF).ru_maxrss``): read + recursive STA/LTA +
+   onsets + signal strength + spectra of every hit —
+   *baseline*: ``obspy.read`` (MiniSEED), ObsPy ``recursive_sta_lta`` and
+   ``trigger_onset`` on the whole array, a Python loop over hits (signal strength,
+   Hamming-windowed rFFT); *aeproc*: the HDF5 dataset read in blocks by
+   :func:`aeproc.stalta.onsets` and :func:`aeproc.features.hit_features`. Also the
+   constant-threshold detector (:func:`aeproc.hits.threshold_hits` + features).
+2. Fidelity knobs of the STA/LTA (error vs time on a 2·10⁷-sample excerpt): method,
+   block warm-up ``warmup_lta``, and the record dtype (float32 vs float64), against
+   ObsPy's whole-record function on the float64 samples.
+
+Usage::
+
+    .venv/bin/python benchmarks/bench_detect.py [--quick]
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+FS = 1_000_000.0
+NSTA, NLTA = 100, 10_000  # 0.1 ms and 10 ms at 1 MHz
+THR_ON, THR_OFF = 4.0, 1.5
+THRESHOLD_V = 8e-3  # 8 × the noise σ
+NOISE_V = 1e-3
+CHUNK = 1 << 22
+
+
+# ------------------------------------------------------------------ the record
+
+
+def _generate(n: int, seed: int = 7, dtype: type = np.float32) -> np.ndarray:
+    """Noise with bursts, built block by block."""
+    rng = np.random.default_rng(seed)
+    x = np.empty(n, dtype=dtype)
+    step = 10_000_000
+    for lo in range(0, n, step):
+        hi = min(n, lo + step)
+        x[lo:hi] = rng.standard_normal(hi - lo, dtype=dtype) * dtype(NOISE_V)
+    t = np.arange(2000) / FS
+    burst = (np.sin(2 * np.pi * 150e3 * t) * np.exp(-t / 200e-6)).astype(dtype)
+    n_bursts = int(20 * n / FS)  # 20 bursts per second
+    for k in rng.integers(NLTA, n - len(t), n_bursts):
+        x[k : k + len(t)] += dtype(rng.uniform(0.02, 0.2)) * burst
+    return x
+
+
+def _write(n: int, folder: Path) -> tuple[Path, Path]:
+    from obspy import Stream, Trace, UTCDateTime
+
+    x = _generate(n)
+    tr = Trace(x, header={"sampling_rate": FS, "station": "AE1", "channel": "HHZ",
+                          "starttime": UTCDateTime(2024, 1, 1)})  # fmt: skip
+    h5 = folder / "record.h5"
+    try:
+        from aeproc.io.hdf5 import write_stream
+
+        write_stream(Stream([tr]), h5)
+    except ImportError:  # readers not present: a plain dataset
+        import h5py
+
+        with h5py.File(h5, "w") as f:
+            f.create_dataset("waveforms/00000", data=x)
+    ms = folder / "record.mseed"
+    Stream([tr]).write(str(ms), format="MSEED", encoding="FLOAT32", reclen=4096)
+    return h5, ms
+
+
+# ------------------------------------------------------------------ workers (subprocesses)
+
+
+def _preimport() -> None:
+    """Import what either pipeline uses before its clock starts (obspy.signal takes seconds)."""
+    import h5py  # noqa: F401
+    import obspy.signal.trigger  # noqa: F401
+    from obspy import read  # noqa: F401
+
+    import aeproc.features
+    import aeproc.stalta  # noqa: F401
+
+
+def _rss_mb() -> float:
+    import resource
+
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # KB on Linux
+
+
+def _worker_baseline(ms: str) -> dict:
+    from obspy import read
+    from obspy.signal.trigger import recursive_sta_lta, trigger_onset
+
+    t0 = time.perf_counter()
+    x = read(ms)[0].data
+    t_read = time.perf_counter() - t0
+    cf = recursive_sta_lta(x, NSTA, NLTA)
+    picks = trigger_onset(cf, THR_ON, THR_OFF)
+    ss = []
+    peak_f = []
+    for on, off in picks:
+        seg = x[on : off + 1].astype(np.float64)
+        ss.append(np.sum(np.abs(seg)) / FS)
+        nfft = 1 << int(np.ceil(np.log2(len(seg))))
+        P = np.abs(np.fft.rfft(seg * np.hamming(len(seg)), nfft)) ** 2
+        peak_f.append(np.argmax(P) * FS / nfft)
+    dt = time.perf_counter() - t0
+    return {"n": len(x), "s": dt, "read_s": t_read, "hits": len(picks), "rss_mb": _rss_mb(),
+            "onsets": [int(p[0]) for p in picks[:2000]], "ss": ss[:2000]}  # fmt: skip
+
+
+def _open_h5(h5: str):
+    import h5py
+
+    f = h5py.File(h5, "r")
+    return f, f["waveforms/00000"]
+
+
+def _worker_aeproc(h5: str) -> dict:
+    from aeproc.features import hit_features
+    from aeproc.hits import HitWindows, find_peaks
+    from aeproc.stalta import onsets
+
+    t0 = time.perf_counter()
+    f, ds = _open_h5(h5)
+    with f:
+        on, off = onsets(ds, nsta=NSTA, nlta=NLTA, thr_on=THR_ON, thr_off=THR_OFF,
+                         method="recursive", chunk_samples=CHUNK)  # fmt: skip
+        t_onsets = time.perf_counter() - t0
+        w = HitWindows(start=on, trigger=on, peak=find_peaks(ds, on, off), end=off)
+        feats = hit_features(ds, w, fs=FS, threshold_V=None)
+        n = ds.shape[0]
+    dt = time.perf_counter() - t0
+    return {"n": n, "s": dt, "onsets_s": t_onsets, "hits": len(on), "rss_mb": _rss_mb(),
+            "onsets": on[:2000].tolist(), "ss": feats.signal_strength_Vs[:2000].tolist()}
+
+
+def _worker_threshold(h5: str) -> dict:
+    from aeproc.features import hit_features
+    from aeproc.hits import threshold_hits
+
+    t0 = time.perf_counter()
+    f, ds = _open_h5(h5)
+    with f:
+        w = threshold_hits(ds, fs=FS, threshold_V=THRESHOLD_V, hdt_s=200e-6, pretrigger_s=50e-6,
+                           chunk_samples=CHUNK)  # fmt: skip
+        t_hits = time.perf_counter() - t0
+        hit_features(ds, w, fs=FS, threshold_V=THRESHOLD_V)
+        n = ds.shape[0]
+    dt = time.perf_counter() - t0
+    return {"n": n, "s": dt, "hits_s": t_hits, "hits": len(w), "rss_mb": _rss_mb()}
+
+
+def _worker_fidelity(h5: str) -> dict:
+    from obspy.signal.trigger import classic_sta_lta, recursive_sta_lta, trigger_onset
+
+    from aeproc.stalta import characteristic, onsets
+
+    # a float64 excerpt and its float32 rounding (the record dtype knob)
+    x64 = _generate(min(int(h5), 20_000_000), seed=11, dtype=np.float64)
+    x32 = x64.astype(np.float32)
+    rows = []
+    for method, ref_fn in (("recursive", recursive_sta_lta), ("classic", classic_sta_lta)):
+        t0 = time.perf_counter()
+        ref = ref_fn(x64, NSTA, NLTA)
+        t_ref = time.perf_counter() - t0
+        ref_on = np.asarray(trigger_onset(ref, THR_ON, THR_OFF)).reshape(-1, 2)
+        variants = [("whole, float64 (ObsPy)", x64, None, 40.0)]
+        warm = (2.0, 5.0, 10.0, 40.0) if method == "recursive" else (40.0,)
+        variants += [(f"blocks, warmup {k:g} LTA, float64", x64, CHUNK, k) for k in warm]
+        variants += [("blocks, warmup 40 LTA, float32 record", x32, CHUNK, 40.0)]
+        for label, x, chunk, k in variants:
+            t0 = time.perf_counter()
+            cf = characteristic(x, nsta=NSTA, nlta=NLTA, method=method, chunk_samples=chunk,
+                                warmup_lta=k)  # fmt: skip
+            t = time.perf_counter() - t0
+            on, off = onsets(x, nsta=NSTA, nlta=NLTA, thr_on=THR_ON, thr_off=THR_OFF,
+                             method=method, chunk_samples=chunk, warmup_lta=k)  # fmt: skip
+            same = len(on) == len(ref_on) and np.array_equal(np.column_stack([on, off]), ref_on)
+            m = np.arange(len(ref)) >= NLTA  # ObsPy sets the first nlta samples to 0
+            err = float(np.max(np.abs(cf[m] / ref[m] - 1)))
+            rows.append({"method": method, "variant": label, "err": err, "s": t,
+                         "ref_s": t_ref, "onsets_same": bool(same), "n_onsets": len(ref_on)})
+    return {"n": len(x32), "rows": rows, "rss_mb": _rss_mb()}
+
+
+WORKERS = {"baseline": _worker_baseline, "aeproc": _worker_aeproc,
+           "threshold": _worker_threshold, "fidelity": _worker_fidelity}  # fmt: skip
+
+
+def _run_worker(kind: str, path: Path | str) -> dict:
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1",
+           "MKL_NUM_THREADS": "1"}  # fmt: skip
+    out = subprocess.run(
+        [sys.executable, __file__, "--worker", kind, str(path)],
+        capture_output=True, text=True, env=env, check=False,
+    )  # fmt: skip
+    if out.returncode != 0:
+        raise RuntimeError(f"worker {kind} failed:\n{out.stderr[-3000:]}")
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+# ------------------------------------------------------------------ report
+
+
+def main(quick: bool = False) -> str:
+    """Run the benchmark and return its markdown section."""
+    n = 30_000_000 if quick else 300_000_000
+    with tempfile.TemporaryDirectory(prefix="bench_detect_") as tmp:
+        folder = Path(tmp)
+        t0 = time.perf_counter()
+        gen = subprocess.run([sys.executable, __file__, "--generate", str(n), str(folder)],
+                             capture_output=True, text=True, check=False)  # fmt: skip
+        if gen.returncode != 0:
+            raise RuntimeError(gen.stderr[-3000:])
+        t_gen = time.perf_counter() - t0
+        h5, ms = folder / "record.h5", folder / "record.mseed"
+        base = _run_worker("baseline", ms)
+        ours = _run_worker("aeproc", h5)
+        thr = _run_worker("threshold", h5)
+        fid = _run_worker("fidelity", str(n))
+        sizes = (h5.stat().st_size / 1e6, ms.stat().st_size / 1e6)
+
+    same_onsets = base["onsets"] == ours["onsets"]
+    ss_rel = (
+        float(np.max(np.abs(np.array(ours["ss"]) / np.array(base["ss"]) - 1)))
+        if same_onsets and base["ss"] else float("nan")
+    )  # fmt: skip
+    mss = lambda r: r["n"] / r["s"] / 1e6  # noqa: E731
+    lines = [
+        "## Detection (`aeproc.detect`)",
+        "",
+        f"Record: {n:.3g} float32 samples at 1 MHz ({n / FS:.0f} s), noise σ = 1 mV with "
+        f"{int(20 * n / FS)} decaying 150 kHz bursts; HDF5 {sizes[0]:.0f} MB, MiniSEED "
+        f"{sizes[1]:.0f} MB (written in {t_gen:.0f} s). Recursive STA/LTA {NSTA}/{NLTA} "
+        f"samples, on/off {THR_ON:g}/{THR_OFF:g}; blocks of {CHUNK} samples. One process "
+        "each, single-threaded BLAS; peak RSS of the whole process.",
+        "",
+        "| pipeline | time (s) | throughput (MS/s) | ratio to baseline | peak RSS (MB) | hits |",
+        "|---|---:|---:|---:|---:|---:|",
+        f"| baseline: obspy.read MiniSEED + ObsPy STA/LTA + trigger_onset + loop over hits "
+        f"| {base['s']:.1f} | {mss(base):.1f} | 1.00 | {base['rss_mb']:.0f} | {base['hits']} |",
+        f"| aeproc: HDF5 blocks → `onsets` → `hit_features` (all features + spectra) "
+        f"| {ours['s']:.1f} | {mss(ours):.1f} | {mss(ours) / mss(base):.2f} | "
+        f"{ours['rss_mb']:.0f} | {ours['hits']} |",
+        f"| aeproc threshold detector: `threshold_hits` + `hit_features` "
+        f"| {thr['s']:.1f} | {mss(thr):.1f} | {mss(thr) / mss(base):.2f} | "
+        f"{thr['rss_mb']:.0f} | {thr['hits']} |",
+        "",
+        f"Same onsets as the baseline (first 2000): {'yes' if same_onsets else 'NO'}; "
+        f"signal strength max relative difference {ss_rel:.1e}. Baseline read alone "
+        f"{base['read_s']:.1f} s; aeproc onsets alone {ours['onsets_s']:.1f} s; threshold "
+        f"hits alone {thr['hits_s']:.1f} s ({n / thr['hits_s'] / 1e6:.0f} MS/s). The baseline's "
+        "memory grows with the record (float32 samples + float64 copy + float64 function: "
+        "20 bytes/sample); aeproc's is set by the block length.",
+        "",
+        f"### STA/LTA fidelity ({fid['n']:.2g}-sample excerpt; error = max |cf/cf_ref − 1| "
+        "against ObsPy on the whole float64 excerpt)",
+        "",
+        "| method | variant | max rel. error | time (s) | time / ObsPy whole | onsets identical |",
+        "|---|---|---:|---:|---:|:---:|",
+    ]
+    for r in fid["rows"]:
+        lines.append(
+            f"| {r['method']} | {r['variant']} | {r['err']:.1e} | {r['s']:.2f} | "
+            f"{r['s'] / r['ref_s']:.2f} | {'yes' if r['onsets_same'] else 'no'} |"
+        )
+    lines += [
+        "",
+        "Recommendation: keep `warmup_lta=40` (default; the recursive function equals the "
+        "whole-record one to round-off, onsets identical) and store records as float32 "
+        "(half the I/O; the function then differs by the float32 rounding of the samples, "
+        "~1e-7, which can move an onset only where cf touches a threshold).",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    if len(sys.argv) >= 2 and sys.argv[1] == "--worker":
+        _preimport()
+        print(json.dumps(WORKERS[sys.argv[2]](sys.argv[3])))
+    elif len(sys.argv) >= 2 and sys.argv[1] == "--generate":
+        _write(int(sys.argv[2]), Path(sys.argv[3]))
+    else:
+        print(main(quick="--quick" in sys.argv))
