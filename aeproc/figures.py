@@ -54,11 +54,19 @@ def _axes(axes: Any, nrows: int, ncols: int, *, figsize: tuple[float, float], **
     return fig, arr
 
 
-def explain(ax: Axes, message: str) -> None:
-    """Write why a panel is empty into the middle of it."""
-    ax.text(0.5, 0.5, message, ha="center", va="center", wrap=True, fontsize=9,
+def explain(ax: Axes, message: str, *, keep_x: bool = False) -> None:
+    """Write why a panel is empty into the middle of it, wrapped to the panel's width.
+
+    ``keep_x`` keeps the x ticks (panels sharing a meaningful x axis with others).
+    """
+    import textwrap
+
+    width_in = ax.get_position().width * ax.figure.get_figwidth()
+    chars = max(20, int(width_in * 72 / (9 * 0.6) * 0.85))  # 9 pt text, ~0.6 em per glyph
+    ax.text(0.5, 0.5, textwrap.fill(message, chars), ha="center", va="center", fontsize=9,
             color="0.35", transform=ax.transAxes)
-    ax.set_xticks([])
+    if not keep_x:
+        ax.set_xticks([])
     ax.set_yticks([])
 
 
@@ -178,7 +186,8 @@ def fig_stress_events(
     for col in range(2):
         a = ax[0, col]
         if stress is None:
-            explain(a, "stress not available: " + reasons.get("stress", "no force channel"))
+            explain(a, "stress not available: " + reasons.get("stress", "no force channel"),
+                    keep_x=True)
         else:
             sel = slice(None) if col == 0 else (xs >= zoom[0]) & (xs <= zoom[1])
             xx, yy = _envelope(xs[sel], stress.data[sel] / 1e3)
@@ -193,7 +202,9 @@ def fig_stress_events(
             if cat is None or not len(cat):
                 why = reasons.get(role, "no events detected" if cat is not None else
                                   "no channel with this role")
-                explain(a, f"{ROLE_LABEL[role]}: {why}")
+                explain(a, f"{ROLE_LABEL[role]}: {why}", keep_x=True)
+                if col == 0:
+                    a.set_title(f"({tag}) {ROLE_LABEL[role]}: no hits", fontsize=9, loc="left")
                 continue
             vc = _value_column(cat, value)
             xc = _x_of_ns(cat["onset_ns"], origin_ns, rate)
@@ -216,10 +227,12 @@ def fig_stress_events(
             ax[row, 0].set_xlim(*span)
     ax[2, 0].set_xlabel(_x_label(rate))
     ax[2, 1].set_xlabel(_x_label(rate))
-    n_j = 0 if xj is None else len(xj)
-    ax[0, 0].set_title(f"(a) shear stress; orange ticks: {n_j} stress jumps; grey: the cycle "
-                       "zoomed on the right", fontsize=9, loc="left")
-    ax[0, 1].set_title("one jump cycle", fontsize=9, loc="left")
+    cycle = xj is not None and len(xj) >= 2
+    what = "the jump cycle" if cycle else "the window"
+    ticks = f"orange ticks: {len(xj)} stress jumps; " if xj is not None else ""
+    ax[0, 0].set_title(f"(a) shear stress; {ticks}grey: {what} zoomed on the right",
+                       fontsize=9, loc="left")
+    ax[0, 1].set_title("one jump cycle" if cycle else "zoom", fontsize=9, loc="left")
     return fig
 
 
@@ -425,7 +438,7 @@ def fig_stacks(
         elif s.kind == "trace":
             a.set_ylabel(f"RMS ({a.get_ylabel()})")
         xlabel = _axis_scale(s)[1]
-    ax.flat[-1].set_xlabel(xlabel or "relative to jump")
+    ax.flat[-1].set_xlabel(xlabel or "")
     return fig
 
 
@@ -609,8 +622,11 @@ def fig_energy_release(
     for a in ax.flat:
         a.legend(fontsize=8, frameon=False, loc="best")
     missing = [r for r in catalogs if r not in xs]
-    if missing:
-        ax[0, 0].text(0.99, 0.03, "not drawn: " + "; ".join(
-            f"{r.upper()} ({reasons.get(r, 'no events')})" for r in missing),
-            transform=ax[0, 0].transAxes, ha="right", fontsize=8, color="0.35")
+    if missing:  # said above the panel, where it cannot cover the data
+        import textwrap
+
+        note = "not drawn: " + "; ".join(
+            f"{r.upper()} ({reasons.get(r, 'no events')})" for r in missing)
+        ax[0, 0].set_title("(a) energy release rate by class\n" + textwrap.fill(note, 90),
+                           fontsize=9, loc="left")
     return fig

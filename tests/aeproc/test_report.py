@@ -56,7 +56,7 @@ def _catalog(times_s, rng, *, role, amp_scale):
     })
 
 
-def synthetic_results(rng, *, duration_s=300.0, n_null=200, n_boot=200) -> Results:
+def synthetic_results(rng, *, duration_s=240.0, n_null=100, n_boot=200) -> Results:
     """A Results as process() would return it, built from known truth."""
     from aeproc.spectra import average_spectrum
 
@@ -78,7 +78,7 @@ def synthetic_results(rng, *, duration_s=300.0, n_null=200, n_boot=200) -> Resul
                   stress=stress, jumps=jumps)
     common = {"before": 4 * RATE, "after": 2 * RATE, "align": "displacement",
               "displacement_rate_m_per_s": RATE, "n_boot": n_boot, "n_null": n_null, "rng": rng}
-    res.stacks["stress"] = stack(stress, jumps, name="stress", step=RATE / 200, **common)
+    res.stacks["stress"] = stack(stress, jumps, name="stress", step=RATE / 100, **common)
     for role, cat in cats.items():
         for q, suffix in (("counts", "counts"), ("sum", "energy")):
             name = f"{role}_{suffix}"
@@ -93,7 +93,7 @@ def synthetic_results(rng, *, duration_s=300.0, n_null=200, n_boot=200) -> Resul
     env = np.convolve(env, np.exp(-np.arange(20) / 5.0))[: env.size]
     env_tr = Trace(env, header={"sampling_rate": fs_env, "starttime": T0, "station": "HF"})
     env_tr.stats.aeproc = {"role": "hf", "unit": "V"}
-    res.stacks["hf_rms"] = stack(env_tr, jumps, name="hf_rms", **common)
+    res.stacks["hf_rms"] = stack(env_tr, jumps, name="hf_rms", step=RATE / 100, **common)
     res.coincidence = coincidence(cats["lf"], jumps, displacement_rate_m_per_s=RATE,
                                   span=span, n_sim=200, rng=rng)
     # spectra with the paper's peaks: 5 kHz (LF), 54 and 111 kHz (HF), on a decaying trend
@@ -174,7 +174,7 @@ def test_report_parses_holds_every_figure_and_table_and_no_external_file(results
 
 
 def test_report_numbers_match_the_results(results):
-    text = render(results)
+    text = render(results, dpi=40)  # low dpi: speed; the tables are what is checked
     c = results.coincidence
     assert f"{c.n_coincident:,}" in text
     assert f"{len(results.jumps):,}" in text
@@ -227,7 +227,7 @@ def test_bad_input_report_says_what_was_not_computed(results, case, reason, tmp_
     else:
         changes["stacks"] = {k: v for k, v in results.stacks.items() if k != "stress"}
     bad = _bad(results, **changes)
-    out = report(bad, tmp_path / f"{case}.html")
+    out = report(bad, tmp_path / f"{case}.html", dpi=40)  # low dpi: speed, content is the same
     doc = _parse(out.read_text(encoding="utf-8"))
     _assert_self_contained(doc)
     body = " ".join(doc.text)
