@@ -197,7 +197,9 @@ def synth(
     traces = []
     truth_parts = []
     stress = None
-    noise_rngs = dict(zip(plan.sensors, streams["noise"].spawn(len(plan.sensors)), strict=True))
+    # one noise stream per sensor of the scene (recorded or not): channels stay independent
+    names = [x.name for x in scene.sensors]
+    noise_rngs = dict(zip(names, streams["noise"].spawn(len(names)), strict=True))
     cache: dict[str, Any] = {}
     for sensor in scene.recorded_sensors():
         t1 = time.perf_counter()
