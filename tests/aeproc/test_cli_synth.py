@@ -1,0 +1,70 @@
+"""`aeproc synth` and `aeproc demo`: files made, summaries printed, user errors in one line."""
+
+from __future__ import annotations
+
+import pytest
+
+from aeproc.cli import main
+from aeproc.scene import preset
+
+
+def _tiny_scene(tmp_path):
+    s = preset("glass-4mm-60kPa").updated({
+        "scene": {"duration_s": 0.2, "channels": ["force", "hf"]},
+        "synthesis": {"max_template_s": 2e-3},
+    })
+    return s.dump(tmp_path / "tiny.toml")
+
+
+def test_synth_writes_the_recording_and_prints_a_summary(tmp_path, capsys):
+    out = tmp_path / "out"
+    assert main(["synth", str(_tiny_scene(tmp_path)), "-o", str(out)]) == 0
+    text = capsys.readouterr().out
+    for f in ("waveforms.h5", "truth.h5", "sources.h5", "experiment.toml", "scene.toml"):
+        assert (out / f).is_file()
+        assert f in text
+    assert "SY.SHEAR..PZT" in text
+    assert "events above threshold" in text
+
+
+def test_synth_lists_presets(capsys):
+    assert main(["synth", "--list"]) == 0
+    assert "glass-1mm-45kPa" in capsys.readouterr().out.split()
+
+
+@pytest.mark.parametrize(("argv", "match"), [
+    (["synth", "glass-9mm-1kPa", "-o", "x"], "Unknown scene preset 'glass-9mm-1kPa'"),
+    (["synth", "missing.toml", "-o", "x"], "scene file not found"),
+    (["synth", "glass-4mm-60kPa"], "give a SCENE"),
+])
+def test_synth_user_errors_exit_2_with_one_line(argv, match, capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1
+    assert match in err
+    assert err.startswith("aeproc synth: error:")
+
+
+def test_synth_bad_scene_value_names_file_and_key(tmp_path, capsys):
+    p = _tiny_scene(tmp_path)
+    p.write_text(p.read_text().replace('rule = "quantile"', 'rule = "median"'))
+    assert main(["synth", str(p), "-o", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "tiny.toml" in err
+    assert "Unknown bundle.rule 'median', must be one of: range, quantile" in err
+    assert not (tmp_path / "o" / "waveforms.h5").exists()
+
+
+@pytest.mark.slow
+def test_demo_processes_the_shipped_sample(tmp_path, capsys):
+    out = tmp_path / "demo"
+    assert main(["demo", "-o", str(out)]) == 0
+    text = capsys.readouterr().out
+    html = out / "report.html"
+    assert html.is_file()
+    assert f"report: {html}" in text
+    assert "events per channel: LF" in text
+    assert "stress jumps:" in text
+    doc = html.read_text()
+    assert "<img" in doc or "data:image" in doc  # figures embedded, self-contained
