@@ -22,26 +22,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from aeproc.detect import detect
 from aeproc.features import hit_features
-from aeproc.hits import HitWindows, threshold_hits
+from aeproc.hits import HitWindows
+from aeproc.io.vallen import read_pridb_hits, read_setup, read_tradb
+from aeproc.timing import sample_index
 
 pytestmark = pytest.mark.realdata
-
-vae = pytest.importorskip("vallenae")
-
-
-def _hw(vallen_dir, name):
-    pri = vae.io.PriDatabase(str(vallen_dir / f"{name}.pridb"))
-    hits = pri.read_hits().set_index("trai")
-    pri.close()
-    return hits
-
-
-def _records(vallen_dir, name):
-    tra = vae.io.TraDatabase(str(vallen_dir / f"{name}.tradb"))
-    recs = list(tra.iread())
-    tra.close()
-    return recs
 
 
 def _slope_at(a: np.ndarray, k: int) -> float:
@@ -52,93 +39,97 @@ def _slope_at(a: np.ndarray, k: int) -> float:
 
 @pytest.fixture(scope="module")
 def sample_rows(vallen_dir):
-    hw = _hw(vallen_dir, "sample")
+    """(trace, our catalog row, hardware row) per transient record of sample.tradb."""
+    st = read_tradb(vallen_dir / "sample.tradb")
+    hw = read_pridb_hits(vallen_dir / "sample.pridb")
+    setup = read_setup(vallen_dir / "sample.pridb")
+    thr = {tr.stats.vallen.threshold_V for tr in st}
+    assert len(thr) == 1  # one stored threshold: not a whole number of ADC steps
+    fs = st[0].stats.sampling_rate
+    cat = detect(
+        st,
+        threshold_V=thr.pop(),
+        hdt_s=setup[1]["ddt_s"],  # DDT = HDT, 250 µs, from the pridb's acquisition setup
+        pretrigger_s=st[0].stats.vallen.pretrigger_samples / fs,
+    )
+    assert len(cat) == len(hw) == len(st) == 4  # one hit per record, as the hardware found
     rows = []
-    for rec in _records(vallen_dir, "sample"):
-        fs = float(rec.samplerate)
-        w = threshold_hits(
-            rec.data,  # float32 V, as stored
-            fs=fs,
-            threshold_V=rec.threshold,  # stored threshold: not a whole number of ADC steps
-            hdt_s=250e-6,  # AE.DDT in the pridb's acq_setup
-            pretrigger_s=rec.pretrigger / fs,
-        )
-        f = hit_features(rec.data, w, fs=fs, threshold_V=rec.threshold)
-        rows.append((rec, w, f, hw.loc[rec.trai]))
+    for tr in st:
+        ours = cat[cat.trace_id == tr.id]
+        theirs = hw[hw.trace_id == tr.id]
+        assert len(ours) == len(theirs) == 1
+        rows.append((tr, ours.iloc[0], theirs.iloc[0]))
     return rows
 
 
 @pytest.fixture(scope="module")
 def bearing_rows(vallen_dir):
-    hw = _hw(vallen_dir, "bearing")
-    rows = []
-    for rec in _records(vallen_dir, "bearing"):
-        h = hw.loc[rec.trai]
-        if h.amplitude < rec.threshold:
-            continue  # a sub-threshold continuous-mode block is not a hit
-        n = len(rec.data)
-        peak = int(np.argmax(np.abs(rec.data)))
-        w = HitWindows(start=[0], trigger=[0], peak=[peak], end=[n - 1])
-        f = hit_features(rec.data, w, fs=float(rec.samplerate), threshold_V=rec.threshold)
-        rows.append((rec, w, f, h))
-    assert len(rows) >= 400  # 419 of the 490 blocks exceed the threshold
-    return rows
+    """(trace, features of one block, hardware row) per above-threshold block of bearing."""
+    (tr,) = read_tradb(vallen_dir / "bearing.tradb")  # 490 contiguous blocks, merged
+    hw = read_pridb_hits(vallen_dir / "bearing.pridb")
+    hw = hw[hw.amplitude_V >= hw.threshold_V]  # a sub-threshold block is not a hit
+    assert len(hw) >= 400  # 419 of the 490 blocks exceed the threshold
+    fs = tr.stats.sampling_rate
+    start = sample_index(tr.stats.starttime.ns, hw.onset_ns.to_numpy(), fs=fs)
+    n_block = round(0.01 * fs)  # continuous mode: 10 ms blocks
+    a = np.abs(tr.data)
+    peak = np.array([s + int(np.argmax(a[s : s + n_block])) for s in start.tolist()])
+    w = HitWindows(start=start, trigger=start, peak=peak, end=start + n_block - 1)
+    feats = hit_features(tr.data, w, fs=fs, threshold_V=float(hw.threshold_V.iloc[0]))
+    return [(tr, feats.iloc[i], hw.iloc[i]) for i in range(len(hw))]
 
 
-def _rel(rows, ours, theirs, scale):
-    return np.array([r[2][ours].iloc[0] / (r[3][theirs] * scale) - 1 for r in rows])
+def _rel(rows, column):
+    return np.array([r[1][column] / r[2][column] - 1 for r in rows])
 
 
-def test_sample_one_hit_per_record_at_the_trigger(sample_rows):
-    for rec, w, _, _ in sample_rows:
-        assert len(w) == 1
-        # the record's trigger is at sample `pretrigger`; our first crossing within one sample
-        assert abs(int(w.trigger[0]) - rec.pretrigger) <= 1
+def test_sample_onset_time_within_one_sample(sample_rows):
+    for tr, ours, theirs in sample_rows:
+        # the hardware's hit time is its trigger; ours the first crossing, in exact ns
+        period_ns = 1e9 / tr.stats.sampling_rate
+        assert abs(int(ours.onset_ns) - int(theirs.onset_ns)) <= period_ns
+        assert ours.onset_sample in (500, 501)  # the record's 500 pretrigger samples
 
 
 @pytest.mark.parametrize("which", ["sample", "bearing"])
-@pytest.mark.parametrize(
-    ("ours", "theirs", "scale"),
-    [("signal_strength_Vs", "signal_strength", 1e-9), ("energy_V2s", "energy", 1e-14)],
-)
-def test_signal_strength_and_energy(which, ours, theirs, scale, request):
-    rows = request.getfixturevalue(f"{which}_rows")
-    rel = np.abs(_rel(rows, ours, theirs, scale))  # pridb: SS in nV·s, energy in eu
+@pytest.mark.parametrize("column", ["signal_strength_Vs", "energy_V2s"])
+def test_signal_strength_and_energy(which, column, request):
+    rel = np.abs(_rel(request.getfixturevalue(f"{which}_rows"), column))
     assert np.median(rel) <= 1e-3  # issue target: median ≤ 0.1 %
     assert np.mean(rel <= 0.01) >= 0.95  # issue target: ≥ 95 % of hits within 1 %
 
 
 def test_sample_amplitude_rise_time_duration_within_one_sample(sample_rows):
-    for rec, _, f, h in sample_rows:
-        fs = float(rec.samplerate)
-        a = np.abs(rec.data.astype(np.float64))
-        r = f.iloc[0]
+    for tr, ours, theirs in sample_rows:
+        fs = tr.stats.sampling_rate
+        a = np.abs(tr.data.astype(np.float64))
         # inter-sample peak: hardware value within one sample's change of |v| at our peak
-        assert abs(h.amplitude - r.amplitude_V) <= _slope_at(a, int(r.peak_sample))
-        # 1/fs plus the pridb's 0.1 µs time resolution (half a sample at 5 MHz)
-        assert abs(r.rise_time_s - h.rise_time) <= 1 / fs + 1e-12
-        assert abs(r.duration_s - h.duration) <= 1 / fs + 1e-12
+        assert abs(theirs.amplitude_V - ours.amplitude_V) <= _slope_at(a, int(ours.peak_sample))
+        # 1/fs covers the pridb's 0.1 µs time resolution (half a sample at 5 MHz)
+        assert abs(ours.rise_time_s - theirs.rise_time_s) <= 1 / fs + 1e-12
+        assert abs(ours.duration_s - theirs.duration_s) <= 1 / fs + 1e-12
 
 
 def test_bearing_amplitude_duration_and_peak_choice(bearing_rows):
     in_slope = []
     peak_equal = []
-    for rec, _, f, h in bearing_rows:
-        fs = float(rec.samplerate)
-        a = np.abs(rec.data.astype(np.float64))
-        r = f.iloc[0]
-        in_slope.append(abs(h.amplitude - r.amplitude_V) <= _slope_at(a, int(r.peak_sample)))
+    for tr, ours, theirs in bearing_rows:
+        fs = tr.stats.sampling_rate
+        a = np.abs(tr.data.astype(np.float64))
+        in_slope.append(
+            abs(theirs.amplitude_V - ours.amplitude_V) <= _slope_at(a, int(ours.peak_sample))
+        )
         # a block is 5000 samples: hardware duration 10 ms = ours + one sample
-        assert abs(r.duration_s - h.duration) <= 1 / fs + 1e-12
+        assert abs(ours.duration_s - theirs.duration_s) <= 1 / fs + 1e-12
         # noise-like blocks have many near-equal peaks; where the hardware's peak time
         # differs from ours, |v| there must equal the hardware amplitude within one
         # sample's change (the hardware chose an equally high peak, between TR samples)
-        k = round(h.rise_time * fs)
-        if abs(r.rise_time_s - h.rise_time) <= 1 / fs + 1e-12:
+        if abs(ours.rise_time_s - theirs.rise_time_s) <= 1 / fs + 1e-12:
             peak_equal.append(True)
         else:
+            k = int(ours.onset_sample) + round(theirs.rise_time_s * fs)
             near = a[max(k - 1, 0) : k + 2].max()
-            peak_equal.append(h.amplitude - near <= _slope_at(a, min(k, len(a) - 1)))
+            peak_equal.append(theirs.amplitude_V - near <= _slope_at(a, min(k, len(a) - 1)))
     assert np.mean(in_slope) >= 0.99  # measured: 419 of 419
     assert np.mean(peak_equal) >= 0.95  # measured: 418 of 419
 
@@ -146,13 +137,11 @@ def test_bearing_amplitude_duration_and_peak_choice(bearing_rows):
 @pytest.mark.parametrize("which", ["sample", "bearing"])
 def test_counts_within_two_percent_median(which, request):
     rows = request.getfixturevalue(f"{which}_rows")
-    rel = np.array(
-        [abs(r[2].counts.iloc[0] / r[3].counts - 1) for r in rows if r[3].counts > 0]
-    )
+    rel = np.array([abs(r[1].counts / r[2].counts - 1) for r in rows if r[2].counts > 0])
     assert np.median(rel) <= 0.02  # issue target; full-rate hardware sees a few more crossings
 
 
-def test_bearing_rms_is_the_block_rms(bearing_rows):
-    # continuous mode: pridb RMS is the RMS over the block
-    rel = np.abs(_rel(bearing_rows, "rms_V", "rms", 1.0))
-    assert np.median(rel) <= 1e-3  # measured 1e-5; quantisation of 16-bit TR samples
+def test_bearing_pridb_rms_is_the_block_rms(bearing_rows):
+    # continuous mode: the pridb RMS of a block is the RMS over the block
+    rel = np.array([r[1].rms_V / r[2].noise_rms_V - 1 for r in bearing_rows])
+    assert np.median(np.abs(rel)) <= 1e-3  # measured 1e-5: 16-bit quantisation of TR samples
