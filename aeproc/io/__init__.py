@@ -150,6 +150,10 @@ def read(path: str | os.PathLike[str], *, format: str | None = None, **kw: Any) 
         fmt = next((f for f, exts in FORMATS.items() if ext in exts), None) or _sniff(p)
     if fmt in FORMATS:
         return _reader(fmt)(p, **kw)
+    if p.suffix.lower() in (".pridb", ".trfdb"):
+        raise FormatError(f"{p}: a Vallen {p.suffix[1:]} holds features, not waveforms; read "
+                          "it with aeproc.io.vallen.read_pridb_hits / read_trfdb, and the "
+                          "waveforms from the .tradb")
     import obspy
 
     try:

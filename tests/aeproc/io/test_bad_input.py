@@ -110,6 +110,12 @@ def test_pridb_given_as_tradb(tmp_path, vallen_dir):
         aeproc.read(p)
 
 
+def test_feature_files_are_not_waveforms(vallen_dir):
+    with pytest.raises(FormatError, match=r"sample\.pridb: a Vallen pridb holds features.*"
+                                          r"read_pridb_hits"):
+        aeproc.read(vallen_dir / "sample.pridb")
+
+
 def test_missing_files(tmp_path):
     from aeproc.io.experiment import Experiment
     from aeproc.io.vallen import read_pridb_hits
