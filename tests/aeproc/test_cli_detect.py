@@ -125,3 +125,37 @@ def test_existing_catalog_untouched_on_error(tmp_path, mseed, capsys):
     before = sha256_file(out)
     _one_error_line(capsys, main(["detect", str(mseed), "-o", str(out), "--threshold-V", "0"]))
     assert sha256_file(out) == before
+
+
+def test_experiment_toml_gives_roles_gain_and_displacement(tmp_path, rng, capsys):
+    hf = tmp_path / "piezo.mseed"
+    _record(rng).write(str(hf), format="MSEED")
+    force = tmp_path / "force.mseed"
+    f = _record(rng, n=2000)
+    f[0].stats.channel = "FRC"
+    f[0].stats.sampling_rate = 1000.0
+    f.write(str(force), format="MSEED")
+    toml = tmp_path / "exp.toml"
+    toml.write_text(
+        '[experiment]\nname = "t"\nnormal_stress_Pa = 45e3\ndisplacement_rate_m_per_s = 3.3e-5\n'
+        'shear_area_m2 = 0.0225\n\n[[channels]]\nfile = "piezo.mseed"\nrole = "hf"\n'
+        'preamp_gain_dB = 20\n\n[[channels]]\nfile = "force.mseed"\nrole = "force"\n'
+        "calibration_N_per_V = 200.0\n"
+    )
+    out = tmp_path / "cat.h5"
+    # 74 dB_AE at the sensor + 20 dB gain = 94 dB re 1 µV = 50 mV as recorded
+    thr_dbae = str(20 * np.log10(0.05 / 1e-6) - 20)
+    assert main(["detect", str(toml), "-o", str(out), "--threshold-dBAE", thr_dbae,
+                 "--hdt-s", "5e-4"]) == 0  # fmt: skip
+    cat = load(out)
+    assert set(cat.role) == {"hf"}  # the force channel is not searched for AE hits
+    assert len(cat) >= 5
+    np.testing.assert_allclose(cat.displacement_m, 3.3e-5 * cat.onset_s, rtol=1e-15)
+    assert cat.attrs["traces"][cat.trace_id.iloc[0]]["threshold_V"] == pytest.approx(0.05)
+    assert [d["path"] for d in cat.attrs["inputs"]] == [str(toml), str(hf), str(force)]
+    assert cat.attrs["inputs"][1]["sha256"] == sha256_file(hf)
+    # the same hits as thresholding the file at 50 mV directly
+    from obspy import read
+
+    ref = detect(read(str(hf)), threshold_V=0.05, hdt_s=5e-4)
+    np.testing.assert_array_equal(cat.onset_ns.to_numpy(), ref.onset_ns.to_numpy())
