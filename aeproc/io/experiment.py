@@ -336,8 +336,9 @@ class Experiment:
             key = (ch.file, ch.format, ch.sampling_rate_Hz)
             if key not in cache:
                 extra = dict(kw)
-                if ch.file.suffix.lower() in (".csv", ".txt", ".dat", ".npy") or (
-                        ch.format or "").upper() in ("CSV", "NPY"):
+                # formats that may lack a rate take it from the TOML (TDMS only when absent)
+                if ch.file.suffix.lower() in (".csv", ".txt", ".dat", ".npy", ".tdms") or (
+                        ch.format or "").upper() in ("CSV", "NPY", "TDMS"):
                     extra["sampling_rate_Hz"] = ch.sampling_rate_Hz
                 cache[key] = read(ch.file, format=ch.format, **extra)
             tr = _select(cache[key], ch.trace, where=where).copy()
