@@ -514,8 +514,10 @@ def _stacks(res: Results, by_role, *, rate, align, before, after, bins, precurso
     if res.stress is not None:
         with _step(res, "stack:stress"):
             step = max(res.stress.stats.delta * scale, (before + after) / 2000)
+            # no null for the stress: a stress level at random times tests nothing, and the
+            # null of a long trace stack is its main cost (benchmarks/bench_stacking.py)
             res.stacks["stress"] = stack(res.stress, res.jumps, step=step, name="stress",
-                                         **common)
+                                         **{**common, "n_null": 0})
     for role in ROLES:
         cat = res.catalogs.get(role)
         if cat is None:
