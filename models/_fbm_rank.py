@@ -124,8 +124,9 @@ def classify(
     *,
     c: int,
     strict: bool,
-) -> np.ndarray:
-    """Return ``count_k < c`` for every event ``k`` of a chunk (see the module docstring).
+    rho: int | None = None,
+) -> tuple[np.ndarray, int]:
+    """Return ``count_k < c`` for every event ``k`` of a chunk, and a window radius hint.
 
     Parameters
     ----------
@@ -139,17 +140,23 @@ def classify(
         Strong when fewer than ``c`` current values beat the query, 1 ≤ c ≤ N.
     strict : bool
         ``⋗`` is ``>`` (True) or ``≥`` (False).
+    rho : int, optional
+        Initial window radius in ranks of ``x0`` (only speed depends on it); by default the
+        drift of the count at the ``c``-th largest value over the chunk. The returned hint
+        is the drift seen at the window's edges, for the next chunk.
     """
     k_ev = query.size
     strong = np.zeros(k_ev, dtype=bool)
     if k_ev == 0:
-        return strong
+        return strong, 16 if rho is None else rho
     n = x0.size
     # Radius (in ranks of X0) of the window around the c-th largest: start from the drift of
-    # the count at the c-th largest value over the chunk, then widen until nothing is left over.
-    z0 = float(np.partition(x0, n - c)[n - c])
-    drift = _counts_at(z0, x0, x_in, x_out, strict)
-    rho = int(np.abs(drift - drift[0]).max()) + 16
+    # the count over the chunk, then widen until no query is left undecided outside it.
+    if rho is None:
+        z0 = float(np.partition(x0, n - c)[n - c])
+        drift = _counts_at(z0, x0, x_in, x_out, strict)
+        rho = int(np.abs(drift - drift[0]).max()) + 16
+    rho = max(int(rho), 1)
     while True:
         kth = [r for r in (n - c + rho, n - c - rho) if 0 <= r < n]
         part = np.partition(x0, kth) if kth else x0
@@ -163,9 +170,10 @@ def classify(
             break
         rho *= 4
     strong[sure_strong] = True
+    hint = int(max(np.ptp(a_hi), np.ptp(a_lo))) + 16
     amb = np.flatnonzero(~(above | below))
     if amb.size == 0:
-        return strong
+        return strong, hint
 
     def in_window(x: np.ndarray) -> np.ndarray:
         return (x > z_lo) & ((x <= z_hi) if strict else (x < z_hi))
@@ -182,4 +190,4 @@ def classify(
     pt_weight = np.concatenate([np.ones(j_in.size, np.int64), -np.ones(j_out.size, np.int64)])
     count += prefix_dominance(pt_order, pt_value, pt_weight, 2 * amb, y, strict=strict)
     strong[amb] = count < c
-    return strong
+    return strong, hint

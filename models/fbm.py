@@ -114,13 +114,17 @@ class _Bundle:
         self.thr = draws(np.arange(p.N, dtype=np.int64), self.k)
         # At most ~64 failures of one fiber per chunk keeps the per-chunk rounds few.
         self.target = int(min(chunk_events, 64 * p.N))
+        self.rho: int | None = None  # classification window radius, carried between chunks
 
     def _classify(self, thr0, t, new) -> np.ndarray:
         p = self.p
         if p.rule == "quantile":
-            return classify(thr0, t, new, t, c=p.n_top, strict=True)
-        f = p.range_factor
-        return classify(f * thr0, t, f * new, f * t, c=1, strict=False)
+            strong, self.rho = classify(thr0, t, new, t, c=p.n_top, strict=True, rho=self.rho)
+        else:
+            f = p.range_factor
+            strong, self.rho = classify(f * thr0, t, f * new, f * t, c=1, strict=False,
+                                        rho=self.rho)
+        return strong
 
     def chunks(self) -> Iterator[_Chunk]:
         p, eps = self.p, 0.0

@@ -69,16 +69,16 @@ def simulate_stepped(
     rng: np.random.Generator | None = None, rule: Rule = "quantile",
     strong_fraction: float = 0.1, range_factor: float = 0.9, thresholds: Any = None,
 ) -> FBMResult:
-    """The paper's rate form with a fixed strain step: an approximation.
+    """The paper's rate form (Eqs. 9–10 over fixed strain steps): an approximation.
 
-    The strain rises in steps of ``step`` (the last one ends at ``eps_max``). Every fiber
-    whose carried strain has reached its threshold by the end of a step breaks *at the
-    step end*, releasing ``E t²/2`` (Eq. 10) and restarting there unstrained with a new
-    threshold; at most one break per fiber and step. The class is decided against the
-    thresholds current at the step start. The table's ``stress`` is Eq. 9 in rate form,
-    ``Δτ = E (N Δε − Σ t)``; the strain a fiber carries beyond its threshold until the
-    step end is lost, so the errors are O(step) and O(N) work is done per step.
-    ``step → 0`` tends to :func:`simulate` with the same thresholds.
+    The strain rises in steps of ``step`` (the last one ends at ``eps_max``). All breaks
+    whose failure strain lies in a step — the fiber's next failure is still at the sum of
+    its thresholds (step 3), so a fiber may break more than once per step — are recorded
+    *at the step end*, ``Δτ = E (N Δε − Σ t)`` and ``ΔU = Σ E t²/2`` as in the rate form,
+    and classified against the thresholds current at the step start. The stress at the
+    step ends is therefore exact; the approximations are the event strains (late by up to
+    one step: the stress between step ends and ΔU/Δε on bins are O(step) off) and the
+    classes (decided per step). O(N) work per step.
     """
     p = _params(N, m, lam, eps_max, E, rule, strong_fraction, range_factor)
     step = positive("step", step)
@@ -92,14 +92,17 @@ def simulate_stepped(
         fib = np.flatnonzero(reset + thr <= e)
         if fib.size == 0:
             continue
-        t = thr[fib]
         if p.rule == "quantile":
-            c = p.n_top
-            strong = t >= np.partition(thr, p.N - c)[p.N - c]  # among the c largest
+            bound = np.partition(thr, p.N - p.n_top)[p.N - p.n_top]  # the ⌈qN⌉-th largest
         else:
-            strong = t > p.range_factor * thr.max()
-        k[fib] += 1
-        thr[fib], reset[fib] = draws(fib, k[fib]), e
-        parts.append(_table(p, np.full(fib.size, e), fib, t, strong))
+            bound = p.range_factor * thr.max()
+        while fib.size:
+            t = thr[fib]
+            strong = t >= bound if p.rule == "quantile" else t > bound
+            k[fib] += 1
+            reset[fib] += t
+            thr[fib] = draws(fib, k[fib])
+            parts.append(_table(p, np.full(fib.size, e), fib, t, strong))
+            fib = fib[reset[fib] + thr[fib] <= e]
     events = np.concatenate(parts) if parts else np.empty(0, EVENT_DTYPE)
     return _result_from_events(p, events, reset, thr)

@@ -86,7 +86,7 @@ def test_classify_matches_brute_force(data):
         beats = cur > q[j] if strict else cur >= q[j]
         expect[j] = np.count_nonzero(beats) < c
         cur[fib[j]] = new[j]
-    got = classify(x0, q, new, q, c=c, strict=strict)
+    got, _ = classify(x0, q, new, q, c=c, strict=strict)
     np.testing.assert_array_equal(got, expect)
 
 
@@ -317,15 +317,21 @@ def test_quantile_strong_share_in_steady_state():
 
 
 def test_stepped_tends_to_exact():
-    # The fixed-step rate form converges to the exact bundle (same thresholds) as step → 0,
-    # to first order: halving the step roughly halves the stress error.
-    N, eps = 3000, np.linspace(0, 4, 81)
+    # The fixed-step rate form is exact at its step ends (Eq. 9 with the paper's step 3) and
+    # converges to the exact bundle (same thresholds) in between to first order: halving the
+    # step roughly halves the stress error on a fine grid.
+    N, eps = 3000, np.linspace(0, 4, 1001)
     kw = {"m": 2.0, "lam": 1.0, "eps_max": 4.0}
-    exact = fbm.simulate(N, rng=np.random.default_rng(14), **kw).stress(eps)
-    errs = [np.abs(fbm.simulate_stepped(N, step=s, rng=np.random.default_rng(14), **kw)
-                   .stress(eps) - exact).max() / N for s in (0.04, 0.02, 0.01)]
+    exact = fbm.simulate(N, rng=np.random.default_rng(14), **kw)
+    errs = []
+    for s in (0.04, 0.02, 0.01):
+        res = fbm.simulate_stepped(N, step=s, rng=np.random.default_rng(14), **kw)
+        ends = np.arange(1, 101) * 0.04
+        # 1e-12 relative: the same sums of thresholds, summed in another order.
+        np.testing.assert_allclose(res.stress(ends), exact.stress(ends), rtol=1e-12)
+        errs.append(np.abs(res.stress(eps) - exact.stress(eps)).max() / N)
     ratios = np.array(errs[:-1]) / np.array(errs[1:])
-    assert np.all((ratios > 1.5) & (ratios < 3.0)), (errs, ratios)  # 2 ± : first order
+    assert np.all((ratios > 1.5) & (ratios < 3.0)), (errs, ratios)  # ≈ 2: first order
 
 
 @pytest.mark.parametrize(("kw", "msg"), [

@@ -1,0 +1,196 @@
+"""Fiber-bundle speed and accuracy: exact event-driven vs literal procedure vs fixed-step form.
+
+Tables (markdown, returned by :func:`main` and printed):
+
+1. events per second of :func:`models.fbm.simulate` for N = 10³ … 10⁷ (ε ≤ 5, m = 2,
+   λ = 1), both strong/weak rules, keeping only the on-the-fly reductions;
+2. the literal procedure's rate for N ≤ 10⁵, timed over a fixed number of events (the
+   first ~``n_lit`` breaks) and extrapolated to the full run; the ratio of the two rates;
+3. peak memory (``ru_maxrss`` of a fresh subprocess) of a run at N = 10⁷;
+4. the fixed-step rate form against the exact simulation on the same thresholds: stress
+   and energy-release-rate errors versus run time;
+5. the renewal solver's ``step`` knob: error against a 16× finer solve versus time.
+
+Usage: ``.venv/bin/python benchmarks/bench_fbm.py [--quick]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+from models import fbm  # noqa: E402
+from models.renewal import renewal  # noqa: E402
+
+M, LAM, EPS = 2.0, 1.0, 5.0
+
+
+def _timed(func, *args, **kw):
+    t0 = time.perf_counter()
+    out = func(*args, **kw)
+    return out, time.perf_counter() - t0
+
+
+def _run(N: int, rule: str, repeats: int):
+    """Best of ``repeats`` runs (the machine may be shared), in a subprocess for N ≥ 10⁷."""
+    if N >= 10**7:
+        n_ev, n_strong, dt, rss = _subprocess_run(N, rule)
+        return n_ev, n_strong, dt, rss
+    best = math.inf
+    for _ in range(repeats):
+        res, dt = _timed(fbm.simulate, N, m=M, lam=LAM, eps_max=EPS, rule=rule,
+                         keep_events=False, strain_grid=np.linspace(0, EPS, 501),
+                         energy_edges=np.linspace(0, EPS, 101), rng=np.random.default_rng(1))
+        best = min(best, dt)
+    return res.n_events, res.n_strong, best, None
+
+
+def _literal_rate(N: int, rule: str, n_lit: int) -> float:
+    # ε at which ~n_lit first breaks are expected: N F(ε) = n_lit.
+    eps = LAM * (-math.log1p(-min(n_lit / N, 0.5))) ** (1 / M)
+    lres, ldt = _timed(fbm.simulate_literal, N, m=M, lam=LAM, eps_max=eps, rule=rule,
+                       rng=np.random.default_rng(1))
+    return lres.n_events / ldt
+
+
+def throughput(sizes: list[int], n_lit: int) -> tuple[str, list[str]]:
+    rows, mem_rows = [], []
+    for N in sizes:
+        for rule in ("quantile", "range"):
+            n_ev, n_strong, dt, rss = _run(N, rule, repeats=3 if N <= 10**5 else 1)
+            rate = n_ev / dt
+            if N <= 100_000:
+                lrate = _literal_rate(N, rule, n_lit)
+                lit = f"{lrate:,.0f} | {n_ev / lrate:,.1f} s | {rate / lrate:,.0f}×"
+            else:
+                lit = "— | — | —"
+            rows.append(f"| {N:,} | {rule} | {n_ev:,} | {n_strong:,} | {dt:.3f} | "
+                        f"{rate:,.0f} | {lit} |")
+            if rss is not None:
+                mem_rows.append(f"| {N:,} | {rule} | {n_ev:,} | {dt:.1f} | {rss:.2f} |")
+    head = ("| N | rule | events (ε ≤ 5) | strong | exact time (s) | exact events/s | "
+            "literal events/s | literal full run (extrapolated) | exact / literal |\n"
+            "|---|---|---|---|---|---|---|---|---|")
+    return head + "\n" + "\n".join(rows), mem_rows
+
+
+_MEM_SCRIPT = """
+import resource, sys, time
+import numpy as np
+sys.path.insert(0, {repo!r})
+from models import fbm
+t0 = time.perf_counter()
+res = fbm.simulate({N}, m=2.0, lam=1.0, eps_max=5.0, rule={rule!r}, keep_events=False,
+                   strain_grid=np.linspace(0, 5, 501), energy_edges=np.linspace(0, 5, 101),
+                   rng=np.random.default_rng(1))
+dt = time.perf_counter() - t0
+print(res.n_events, res.n_strong, dt, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
+"""
+
+
+def _subprocess_run(N: int, rule: str) -> tuple[int, int, float, float]:
+    """Run in a fresh interpreter; return events, strong, seconds and peak RSS in GiB."""
+    code = _MEM_SCRIPT.format(repo=str(REPO), N=N, rule=rule)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout.split()
+    return int(out[0]), int(out[1]), float(out[2]), int(out[3]) / 2**20
+
+
+def peak_memory(N: int) -> str:
+    rows = []
+    for rule in ("quantile", "range"):
+        n_ev, _, dt, rss = _subprocess_run(N, rule)
+        rows.append(f"| {N:,} | {rule} | {n_ev:,} | {dt:.1f} | {rss:.2f} |")
+    return "\n".join(rows)
+
+
+def stepped(N: int, steps: list[float]) -> str:
+    grid = np.linspace(0, EPS, 501)
+    edges = np.linspace(0, EPS, 21)
+    exact, dt0 = _timed(fbm.simulate, N, m=M, lam=LAM, eps_max=EPS, rng=np.random.default_rng(3))
+    tau0 = exact.stress(grid)
+    u0 = exact.energy_release_rate(edges)
+    share0 = exact.n_strong / exact.n_events
+    rows = [f"| exact | {dt0:.3f} | 1.00 | 0 | 0 | {share0:.4f} |"]
+    for s in steps:
+        res, dt = _timed(fbm.simulate_stepped, N, m=M, lam=LAM, eps_max=EPS, step=s,
+                         rng=np.random.default_rng(3))
+        e_tau = np.abs(res.stress(grid) - tau0).max() / np.abs(tau0).max()
+        e_u = np.abs(res.energy_release_rate(edges) - u0).max() / u0.max()
+        rows.append(f"| {s:g} | {dt:.3f} | {dt / dt0:.2f} | {e_tau:.2e} | {e_u:.2e} | "
+                    f"{res.n_strong / max(res.n_events, 1):.4f} |")
+    return (f"N = {N:,}, m = 2, ε ≤ 5, same thresholds; errors relative to the exact run's "
+            "maximum (stress on 501 strains, ΔU/Δε on 20 bins); quantile rule.\n\n"
+            "| step | time (s) | time / exact | stress error | ΔU/Δε error | strong share |\n"
+            "|---|---|---|---|---|---|\n" + "\n".join(rows))
+
+
+def renewal_knob(steps: list[float]) -> str:
+    eps = np.linspace(0, 6, 61)
+    ref = renewal(m=M, lam=LAM, strain=eps, step=min(steps) / 16)
+    rows = []
+    for s in steps:
+        p, dt = _timed(renewal, m=M, lam=LAM, strain=eps, step=s)
+        err = np.abs(p.mean_carried_strain - ref.mean_carried_strain).max()
+        e_u = np.abs(p.energy_release_rate - ref.energy_release_rate).max()
+        rows.append(f"| {s:g} | {dt * 1e3:.1f} | {err:.2e} | "
+                    f"{p.error_estimate['mean_carried_strain']:.2e} | {e_u:.2e} |")
+    return ("m = 2, λ = 1, ε ∈ [0, 6]; reference: step/16 of the finest row.\n\n"
+            "| step | time (ms) | E[A] error | estimated | energy-rate error |\n"
+            "|---|---|---|---|---|\n" + "\n".join(rows))
+
+
+def main(quick: bool = False) -> str:
+    sizes = [10**3, 10**4, 10**5] + ([10**6] if quick else [10**6, 10**7])
+    n_lit = 300 if quick else 2000
+    t_table, mem_rows = throughput(sizes, n_lit)
+    mem = "\n".join(mem_rows) if mem_rows else peak_memory(10**6)
+    steps = [0.1, 0.03, 0.01] if quick else [0.1, 0.03, 0.01, 0.003]
+    parts = [
+        "## Fiber-bundle model (`models.fbm`)",
+        "",
+        "### Exact event-driven simulation vs the literal procedure",
+        "",
+        f"m = 2, λ = 1, ε ≤ 5, on-the-fly stress (501 strains) and energy bins (100); best of 3 "
+        f"runs for N ≤ 10⁵. The literal procedure (O(N) per event) is timed over its first "
+        f"~{n_lit} breaks and extrapolated to the full run's event count (its cost per event "
+        "does not depend on ε).",
+        "",
+        t_table,
+        "",
+        "### Peak memory (fresh subprocess, `ru_maxrss`, `keep_events=False`)",
+        "",
+        "| N | rule | events | time (s) | peak RSS (GiB) |",
+        "|---|---|---|---|---|",
+        mem,
+        "",
+        "### Fixed-step rate form vs exact (`simulate_stepped(step=...)`)",
+        "",
+        stepped(10**4 if quick else 10**5, steps),
+        "",
+        "### Renewal solver (`renewal(step=...)`)",
+        "",
+        renewal_knob([0.02, 0.01, 0.005, 0.0025]),
+        "",
+        "Recommendation: use the exact `simulate` (it is faster than the stepped form at any "
+        "step that resolves the energy-release rate); keep the renewal default step "
+        "(λ/(200 max(1, m))).",
+    ]
+    text = "\n".join(parts)
+    print(text)
+    return text
+
+
+if __name__ == "__main__":
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="smaller sizes (N ≤ 10⁶)")
+    main(quick=ap.parse_args().quick)
