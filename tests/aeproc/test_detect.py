@@ -345,3 +345,13 @@ def test_mismatched_rates_within_one_trace_id():
     b.stats.starttime += 1.0
     with pytest.raises(AeprocError, match=r"different sampling rates"):
         detect(Stream([a, b]), threshold_V=0.5)
+
+
+def test_progress_bar_is_switchable(capsys, rng):
+    x = bursts(rng, 50_000, 1e6, n_bursts=5)
+    kw = dict(fs=1e6, threshold_V=0.12, hdt_s=80e-6, chunk_samples=10_000)
+    quiet = threshold_hits(x, progress=False, **kw)
+    assert capsys.readouterr().err == ""
+    loud = threshold_hits(x, progress=True, name="rec", **kw)
+    assert "threshold rec" in capsys.readouterr().err  # tqdm writes to stderr
+    assert as_tuples(loud) == as_tuples(quiet)
