@@ -49,7 +49,9 @@ class _Thresholds:
         if thresholds is None:
             if not isinstance(rng, np.random.Generator):
                 raise ValueError(f"rng must be a numpy.random.Generator, got {rng!r}")
-            self.key = np.uint64(rng.integers(0, 2**63, dtype=np.int64))
+            key = np.uint64(rng.integers(0, 2**63, dtype=np.int64))
+            # First stage of the hash, one word per fiber (8 bytes/fiber, computed once).
+            self.fiber_key = _mix(key + (np.arange(N, dtype=np.uint64) + np.uint64(1)) * _GOLDEN)
         elif callable(thresholds):
             self.func = thresholds
         else:
@@ -74,8 +76,7 @@ class _Thresholds:
                 raise ValueError(f"thresholds callable returned shape {t.shape}, "
                                  f"expected {fiber.shape}")
         else:
-            h = _mix(self.key + (fiber.astype(np.uint64) + np.uint64(1)) * _GOLDEN)
-            h = _mix(h + (k.astype(np.uint64) + np.uint64(1)) * _GOLDEN)
+            h = _mix(self.fiber_key[fiber] + (k.astype(np.uint64) + np.uint64(1)) * _GOLDEN)
             u = ((h >> _S11).astype(np.float64) + 0.5) * 2.0**-53  # in (0, 1)
             return self.lam * (-np.log(u)) ** (1.0 / self.m)
         if t.size and not (np.all(np.isfinite(t)) and t.min() > 0):

@@ -143,18 +143,20 @@ class _Bundle:
                 kk = self.k[cand] + 1
                 new = self.draws(cand, kk)
                 self.k[cand], self.thr[cand], self.reset[cand] = kk, new, s
-                parts.append((s, cand, t, new, np.full(cand.size, rnd, np.int64)))
+                parts.append((s, cand, t, new))
                 keep = below(s + new, hi)
                 cand = cand[keep]
                 rnd += 1
             n = sum(x[0].size for x in parts)
             if n:
-                s, fib, t, new, rr = (np.concatenate(x) for x in zip(*parts, strict=True))
+                s, fib, t, new = (np.concatenate(x) for x in zip(*parts, strict=True))
                 order = np.argsort(s)
                 ss = s[order]
                 if np.any(ss[1:] == ss[:-1]):  # equal strains: fiber, then its own order
+                    rr = np.repeat(np.arange(rnd), [x[0].size for x in parts])
                     order = np.lexsort((rr, fib, s))
-                s, fib, t, new = s[order], fib[order], t[order], new[order]
+                    ss = s[order]
+                s, fib, t, new = ss, fib[order], t[order], new[order]
                 yield _Chunk(s, fib, t, self._classify(thr0, t, new))
             # Aim the next chunk at the target number of events.
             width *= min(max(self.target / max(n, 1), 0.25), 2.0)
