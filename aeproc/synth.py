@@ -558,18 +558,31 @@ def _clean_hits(waves: list[np.ndarray], *, fs: float, threshold_V: float,
 
 
 def _isolated(onset: np.ndarray, span: np.ndarray, guard: int) -> np.ndarray:
-    """No other interval [onset, onset + span + guard) overlaps this one (span > 0 only)."""
-    active = span > 0
-    iso = np.zeros(onset.size, dtype=bool)
-    idx = np.flatnonzero(active)
-    if idx.size == 0:
+    """No other *active* event (span > 0) overlaps ``[onset − guard, onset + span + guard)``.
+
+    ``span`` is how long an event's clean waveform stays above the noise level; events
+    whose waveform never reaches it (span 0) disturb nobody, but are themselves isolated
+    only if no active event overlaps them.
+    """
+    start = onset - guard
+    end = onset + np.maximum(span, 1) + guard
+    active = np.flatnonzero(span > 0)
+    iso = np.ones(onset.size, dtype=bool)
+    if active.size == 0:
         return iso
-    order = idx[np.argsort(onset[idx], kind="stable")]
-    start = onset[order] - guard
-    end = onset[order] + span[order] + guard
-    prev_end = np.maximum.accumulate(np.r_[-np.inf, end[:-1]])
-    next_start = np.r_[start[1:], np.inf]
-    iso[order] = (prev_end <= start) & (next_start >= end)
+    order = active[np.argsort(start[active], kind="stable")]
+    a_start, a_end = start[order], end[order]
+    # active events: compare with their sorted neighbours
+    prev_end = np.maximum.accumulate(np.r_[-np.inf, a_end[:-1]])
+    next_start = np.r_[a_start[1:], np.inf]
+    iso[order] = (prev_end <= a_start) & (next_start >= a_end)
+    # inactive events: any active interval starting before our end and ending after our start
+    quiet = np.flatnonzero(span <= 0)
+    if quiet.size:
+        k = np.searchsorted(a_start, end[quiet], side="left")
+        run_max = np.maximum.accumulate(a_end)
+        latest = np.where(k > 0, run_max[np.maximum(k - 1, 0)], -np.inf)
+        iso[quiet] = latest <= start[quiet]
     return iso
 
 
