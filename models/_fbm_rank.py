@@ -29,7 +29,10 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["classify", "prefix_dominance"]
+__all__ = ["MIN_SPLIT", "classify", "classify_chunk", "prefix_dominance"]
+
+#: Chunks with fewer events are never halved by :func:`classify_chunk`.
+MIN_SPLIT = 8192
 
 
 def prefix_dominance(
@@ -116,6 +119,57 @@ def _largest(x0_sorted_part: np.ndarray, n: int, r: int) -> float:
     return float(x0_sorted_part[n - r])
 
 
+def _drift_radius(x0: np.ndarray, x_in: np.ndarray, x_out: np.ndarray, *, c: int,
+                  strict: bool) -> int:
+    """Largest excursion over the chunk of the count at the chunk-start ``c``-th largest."""
+    n = x0.size
+    z0 = float(np.partition(x0, n - c)[n - c])
+    drift = _counts_at(z0, x0, x_in, x_out, strict)
+    return int(np.abs(drift - drift[0]).max()) + 16
+
+
+def _last_values(fiber: np.ndarray, value: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Fibers and the value of their last event (events in time order)."""
+    u, idx = np.unique(fiber[::-1], return_index=True)
+    return u, value[::-1][idx]
+
+
+def classify_chunk(
+    x0: np.ndarray,
+    query: np.ndarray,
+    x_in: np.ndarray,
+    x_out: np.ndarray,
+    fiber: np.ndarray,
+    *,
+    c: int,
+    strict: bool,
+    rho: int | None = None,
+) -> tuple[np.ndarray, int]:
+    """:func:`classify`, halving the chunk in time while the window would be wide.
+
+    The window must span the drift of the boundary over the chunk, so when the bundle is
+    far from steady state (early strain) most queries would fall inside it. Each half
+    then starts from the exact values current at its start (``x0`` with the first half's
+    last insertions), which costs O(N) and so pays only while the window's points
+    outnumber about N/32. ``fiber`` is the fiber of each event; the hint ``rho`` and the
+    returned one refer to the whole chunk.
+    """
+    n, k = x0.size, query.size
+    if rho is None and k >= MIN_SPLIT:
+        rho = _drift_radius(x0, x_in, x_out, c=c, strict=strict)
+    if rho is not None and k >= MIN_SPLIT and 2 * k * rho > n * n / 32:
+        h = k // 2
+        s1, r1 = classify_chunk(x0, query[:h], x_in[:h], x_out[:h], fiber[:h], c=c,
+                                strict=strict, rho=rho // 2)
+        xm = x0.copy()
+        f_last, v_last = _last_values(fiber[:h], x_in[:h])
+        xm[f_last] = v_last
+        s2, r2 = classify_chunk(xm, query[h:], x_in[h:], x_out[h:], fiber[h:], c=c,
+                                strict=strict, rho=r1)
+        return np.concatenate([s1, s2]), 2 * r2
+    return classify(x0, query, x_in, x_out, c=c, strict=strict, rho=rho)
+
+
 def classify(
     x0: np.ndarray,
     query: np.ndarray,
@@ -153,9 +207,7 @@ def classify(
     # Radius (in ranks of X0) of the window around the c-th largest: start from the drift of
     # the count over the chunk, then widen until no query is left undecided outside it.
     if rho is None:
-        z0 = float(np.partition(x0, n - c)[n - c])
-        drift = _counts_at(z0, x0, x_in, x_out, strict)
-        rho = int(np.abs(drift - drift[0]).max()) + 16
+        rho = _drift_radius(x0, x_in, x_out, c=c, strict=strict)
     rho = max(int(rho), 1)
     while True:
         kth = [r for r in (n - c + rho, n - c - rho) if 0 <= r < n]

@@ -75,7 +75,7 @@ from models._fbm_core import (
     _Thresholds,
     lattice_side,
 )
-from models._fbm_rank import classify
+from models._fbm_rank import classify_chunk
 from models.fbm_reference import simulate_literal, simulate_stepped
 from models.renewal import RenewalPrediction, renewal
 
@@ -116,14 +116,15 @@ class _Bundle:
         self.target = int(min(chunk_events, 64 * p.N))
         self.rho: int | None = None  # classification window radius, carried between chunks
 
-    def _classify(self, thr0, t, new) -> np.ndarray:
+    def _classify(self, thr0, t, new, fib) -> np.ndarray:
         p = self.p
         if p.rule == "quantile":
-            strong, self.rho = classify(thr0, t, new, t, c=p.n_top, strict=True, rho=self.rho)
+            strong, self.rho = classify_chunk(thr0, t, new, t, fib, c=p.n_top, strict=True,
+                                              rho=self.rho)
         else:
             f = p.range_factor
-            strong, self.rho = classify(f * thr0, t, f * new, f * t, c=1, strict=False,
-                                        rho=self.rho)
+            strong, self.rho = classify_chunk(f * thr0, t, f * new, f * t, fib, c=1,
+                                              strict=False, rho=self.rho)
         return strong
 
     def chunks(self) -> Iterator[_Chunk]:
@@ -157,7 +158,7 @@ class _Bundle:
                     order = np.lexsort((rr, fib, s))
                     ss = s[order]
                 s, fib, t, new = ss, fib[order], t[order], new[order]
-                yield _Chunk(s, fib, t, self._classify(thr0, t, new))
+                yield _Chunk(s, fib, t, self._classify(thr0, t, new, fib))
             # Aim the next chunk at the target number of events.
             width *= min(max(self.target / max(n, 1), 0.25), 2.0)
             eps = hi

@@ -11,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy import special, stats
 
-from models import fbm
+from models import _fbm_rank, fbm
 from models._fbm_rank import classify, prefix_dominance
 from models.renewal import renewal, weibull_moment
 
@@ -46,6 +46,17 @@ def test_literal_equals_event_driven_same_thresholds(rule, N, m, eps_max, discre
         ev = fbm.simulate(N, chunk_events=chunk, **kw)
         np.testing.assert_array_equal(ev.events, lit.events)
         np.testing.assert_array_equal(ev.reset_strain, lit.reset_strain)
+
+
+@pytest.mark.parametrize("rule", ["quantile", "range"])
+def test_literal_equals_event_driven_when_chunks_are_halved(rule, monkeypatch):
+    # Early strain, large chunks: the classification halves chunks (down to 64 events here).
+    monkeypatch.setattr(_fbm_rank, "MIN_SPLIT", 64)
+    kw = {"m": 2.0, "lam": 1.0, "eps_max": 2.5, "rule": rule, "range_factor": 0.7}
+    lit = fbm.simulate_literal(2000, rng=np.random.default_rng(7), **kw)
+    ev = fbm.simulate(2000, rng=np.random.default_rng(7), chunk_events=1500, **kw)
+    np.testing.assert_array_equal(ev.events, lit.events)
+    assert lit.n_strong > 0
 
 
 @pytest.mark.parametrize("rule", ["quantile", "range"])
@@ -87,6 +98,14 @@ def test_classify_matches_brute_force(data):
         expect[j] = np.count_nonzero(beats) < c
         cur[fib[j]] = new[j]
     got, _ = classify(x0, q, new, q, c=c, strict=strict)
+    np.testing.assert_array_equal(got, expect)
+    # The same through the time-halving wrapper, forced to split down to 2-event pieces.
+    old_min = _fbm_rank.MIN_SPLIT
+    _fbm_rank.MIN_SPLIT = 2
+    try:
+        got, _ = _fbm_rank.classify_chunk(x0, q, new, q, fib, c=c, strict=strict, rho=n)
+    finally:
+        _fbm_rank.MIN_SPLIT = old_min
     np.testing.assert_array_equal(got, expect)
 
 
