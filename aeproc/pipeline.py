@@ -35,7 +35,8 @@ if TYPE_CHECKING:  # pragma: no cover
     import pandas as pd
     from obspy import Stream, Trace
 
-    from aeproc.stacking import Coincidence, Significance, Stack
+    from aeproc.coincidence import Coincidence
+    from aeproc.stacking import Significance, Stack
 
 log = get_logger(__name__)
 
@@ -486,7 +487,8 @@ def _jumps(res: Results, force: list, *, min_drop_Pa: float, min_separation_s: f
 
 def _stacks(res: Results, by_role, *, rate, align, before, after, bins, precursor,
             rms_window_s, n_boot, n_null, null_exclusion, tolerance_m, rng) -> None:
-    from aeproc.stacking import coincidence, stack
+    from aeproc.coincidence import coincidence
+    from aeproc.stacking import stack
 
     if res.jumps is None or not len(res.jumps):
         why = res.skipped.get("jumps", "no jumps")

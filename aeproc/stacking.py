@@ -14,7 +14,10 @@ Three kinds of data are stacked, all through :func:`stack`:
   jump", Fig. 9a);
 - an event catalog: counts of events per bin, or the sum of a column per bin
   (``signal_strength_Vs``, the paper's V·s energy; Fig. 9b, c);
-- the same on plain arrays (:func:`stack_events`, :func:`stack_trace`).
+- the same on plain arrays (:func:`stack_events`, :func:`stack_trace`; the epoch
+  arithmetic itself is in :mod:`aeproc.epochs`).
+
+The Sect. 4.2.3 coincidence statistic is in :mod:`aeproc.coincidence`.
 
 Epochs are aligned on time (axis in s) or on shear displacement (axis in m,
 displacement = ``displacement_rate_m_per_s`` × time since the record start).
@@ -57,6 +60,17 @@ import numpy as np
 
 from aeproc._util import atomic_path, get_logger
 from aeproc._version import __version__
+from aeproc.epochs import (
+    CHUNK,
+    axis_scale,
+    check_references,
+    event_epochs,
+    ns_of,
+    null_references,
+    span_ns,
+    summaries,
+    trace_epochs,
+)
 from aeproc.errors import AeprocError
 from models._checks import choice, finite_array, in_range, positive, positive_int
 
@@ -67,7 +81,6 @@ if TYPE_CHECKING:  # pragma: no cover
 log = get_logger(__name__)
 
 Align = Literal["time", "displacement"]
-_CHUNK = 4_000_000  # floats per working block of the null/bootstrap loops (~32 MB)
 
 
 # --------------------------------------------------------------------------------------
@@ -249,214 +262,6 @@ class Stack:
         return pd.DataFrame(cols)
 
 
-# --------------------------------------------------------------------------------------
-# interval helpers (shared by the null placement and the coincidence statistic)
-# --------------------------------------------------------------------------------------
-
-
-def _merged(
-    centres: np.ndarray, half: float, lo: float, hi: float
-) -> tuple[np.ndarray, np.ndarray]:
-    """Union of ``[c - half, c + half]`` clipped to ``[lo, hi]``, as disjoint sorted intervals."""
-    c = np.sort(np.asarray(centres, dtype=float))
-    a = np.clip(c - half, lo, hi)
-    b = np.clip(c + half, lo, hi)
-    keep = b > a
-    a, b = a[keep], b[keep]
-    if a.size == 0:
-        return a, b
-    # equal widths: sorted by start means sorted by end, so a new run starts where a > previous b
-    new = np.r_[True, a[1:] > np.maximum.accumulate(b)[:-1]]
-    starts = a[new]
-    ends = np.maximum.reduceat(b, np.flatnonzero(new))
-    return starts, ends
-
-
-def _complement(lo: float, hi: float, starts: np.ndarray, ends: np.ndarray):
-    """``[lo, hi]`` minus the disjoint sorted intervals ``[starts, ends]``."""
-    a = np.r_[lo, ends]
-    b = np.r_[starts, hi]
-    keep = b > a
-    return a[keep], b[keep]
-
-
-def _uniform_on(a: np.ndarray, b: np.ndarray, size: Any, rng: np.random.Generator) -> np.ndarray:
-    """Draw positions uniformly on the union of disjoint intervals ``[a, b]``."""
-    lengths = b - a
-    cum = np.cumsum(lengths)
-    u = rng.uniform(0.0, cum[-1], size=size)
-    k = np.minimum(np.searchsorted(cum, u, side="right"), len(a) - 1)
-    return a[k] + (u - (cum[k] - lengths[k]))
-
-
-# --------------------------------------------------------------------------------------
-# array layer
-# --------------------------------------------------------------------------------------
-
-
-def event_epochs(
-    positions: np.ndarray,
-    references: np.ndarray,
-    *,
-    edges: np.ndarray,
-    span: tuple[float, float],
-    weights: np.ndarray | None = None,
-) -> np.ndarray:
-    """Counts (or weight sums) of events per relative bin, one row per reference.
-
-    Parameters
-    ----------
-    positions : array_like, shape (n_events,)
-        Event positions (s or m, same origin as ``references``), any order.
-    references : array_like, shape (n_epochs,)
-        Reference positions (the jumps).
-    edges : array_like, shape (n_bins + 1,)
-        Increasing relative bin edges; bin k is ``[edges[k], edges[k+1])``.
-    span : (start, end)
-        Record span; bins not wholly inside it are NaN for that epoch.
-    weights : array_like, shape (n_events,), optional
-        Sum these per bin instead of counting (e.g. ``signal_strength_Vs``).
-
-    Returns
-    -------
-    ndarray, shape (n_epochs, n_bins)
-
-    Examples
-    --------
-    >>> event_epochs([0.1, 0.2, 1.4], [1.0], edges=[-1, 0, 1], span=(0, 3)).tolist()
-    [[2.0, 1.0]]
-    """
-    pos = np.asarray(positions, dtype=float)
-    order = np.argsort(pos, kind="stable")
-    pos = pos[order]
-    # weights summed segment by segment (np.add.reduceat), not as differences of a cumulative
-    # sum: a power-law catalog would lose the small bins to cancellation against the large ones
-    w = None if weights is None else np.r_[np.asarray(weights, dtype=float)[order], 0.0]
-    ref = np.asarray(references, dtype=float)
-    e = np.asarray(edges, dtype=float)
-    out = np.empty((ref.size, e.size - 1))
-    rows = max(1, _CHUNK // e.size)
-    for i in range(0, ref.size, rows):
-        absolute = ref[i : i + rows, None] + e[None, :]
-        idx = np.searchsorted(pos, absolute, side="left")
-        n_in = np.diff(idx, axis=1)
-        if w is None:
-            block = n_in.astype(float)
-        else:
-            sums = np.add.reduceat(w, idx.ravel()).reshape(idx.shape)[:, :-1]
-            block = np.where(n_in > 0, sums, 0.0)
-        inside = (absolute[:, :-1] >= span[0]) & (absolute[:, 1:] <= span[1])
-        out[i : i + rows] = np.where(inside, block, np.nan)
-    return out
-
-
-def trace_epochs(
-    x: np.ndarray,
-    references: np.ndarray,
-    *,
-    x0: float,
-    dx: float,
-    grid: np.ndarray,
-) -> np.ndarray:
-    """Linearly interpolate a uniformly sampled series on ``references + grid``.
-
-    Parameters
-    ----------
-    x : array_like, shape (n_samples,)
-        The series; sample k sits at ``x0 + k * dx``.
-    references : array_like, shape (n_epochs,)
-    x0, dx : float
-        Position of the first sample and the sample spacing (s or m).
-    grid : array_like, shape (n_points,)
-        Relative positions to sample each epoch at.
-
-    Returns
-    -------
-    ndarray, shape (n_epochs, n_points)
-        NaN where a point falls outside the sampled range.
-
-    Examples
-    --------
-    >>> trace_epochs([0., 1., 2., 3.], [1.5], x0=0, dx=1, grid=[-0.5, 0, 2]).tolist()
-    [[1.0, 1.5, nan]]
-    """
-    y = np.asarray(x, dtype=float)
-    ref = np.asarray(references, dtype=float)
-    g = np.asarray(grid, dtype=float)
-    out = np.empty((ref.size, g.size))
-    rows = max(1, _CHUNK // max(g.size, 1))
-    last = y.size - 1
-    for i in range(0, ref.size, rows):
-        u = (ref[i : i + rows, None] + g[None, :] - x0) / dx  # fractional sample index
-        k = np.clip(np.floor(u).astype(np.int64), 0, max(y.size - 2, 0))
-        f = u - k
-        k1 = np.minimum(k + 1, y.size - 1)
-        vals = y[k] * (1 - f) + y[k1] * f
-        inside = (u >= -1e-9) & (u <= last + 1e-9)  # 1e-9 sample: round-off at the ends
-        out[i : i + rows] = np.where(inside, vals, np.nan)
-    return out
-
-
-def _summaries(
-    epochs: np.ndarray,
-    *,
-    quantile_levels: Sequence[float],
-    n_boot: int,
-    ci: float,
-    rng: np.random.Generator,
-) -> dict[str, np.ndarray]:
-    valid = ~np.isnan(epochs)
-    n = valid.sum(axis=0).astype(np.int64)
-    filled = np.where(valid, epochs, 0.0)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        mean = filled.sum(axis=0) / n
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN columns stay NaN
-        median = np.nanmedian(epochs, axis=0)
-        qs = (
-            np.nanquantile(epochs, list(quantile_levels), axis=0)
-            if quantile_levels
-            else np.empty((0, epochs.shape[1]))
-        )
-    lo = np.full(epochs.shape[1], np.nan)
-    hi = lo.copy()
-    m = epochs.shape[0]
-    if n_boot > 0 and m > 0:
-        boots = np.empty((n_boot, epochs.shape[1]))
-        rows = max(1, _CHUNK // max(m, 1))
-        for i in range(0, n_boot, rows):
-            W = rng.multinomial(m, np.full(m, 1.0 / m), size=min(rows, n_boot - i)).astype(float)
-            with np.errstate(invalid="ignore", divide="ignore"):
-                boots[i : i + W.shape[0]] = (W @ filled) / (W @ valid)
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)
-            lo, hi = np.nanquantile(boots, [(1 - ci) / 2, (1 + ci) / 2], axis=0)
-    return {"mean": mean, "median": median, "quantiles": qs, "n_epochs": n, "ci_low": lo,
-            "ci_high": hi}
-
-
-def _null_references(
-    references: np.ndarray,
-    *,
-    valid: tuple[float, float],
-    exclusion: float,
-    size: tuple[int, int],
-    rng: np.random.Generator,
-    what: str,
-) -> np.ndarray:
-    lo, hi = valid
-    a, b = np.array([lo]), np.array([hi])
-    if exclusion > 0:
-        a, b = _complement(lo, hi, *_merged(references, exclusion, lo, hi))
-    if a.size == 0 or np.sum(b - a) <= 0:
-        raise AeprocError(
-            f"no room for the null stack of {what}: the valid span [{lo:g}, {hi:g}] minus "
-            f"null_exclusion={exclusion:g} around {references.size} jumps is empty; "
-            "lower null_exclusion or set n_null=0"
-        )
-    return _uniform_on(a, b, size, rng)
-
-
 def _build(
     epochs_of,
     references: np.ndarray,
@@ -482,13 +287,13 @@ def _build(
     levels = tuple(in_range("quantile level", q, 0, 1) for q in quantile_levels)
     null_exclusion = positive("null_exclusion", null_exclusion, allow_zero=True)
     epochs = epochs_of(references)
-    s = _summaries(epochs, quantile_levels=levels, n_boot=n_boot, ci=ci, rng=rng)
+    s = summaries(epochs, quantile_levels=levels, n_boot=n_boot, ci=ci, rng=rng)
     null = None
     if n_null > 0:
-        refs = _null_references(references, valid=valid, exclusion=null_exclusion,
+        refs = null_references(references, valid=valid, exclusion=null_exclusion,
                                 size=(n_null, references.size), rng=rng, what=name)
         null = np.empty((n_null, axis.size))
-        rows = max(1, _CHUNK // max(references.size * axis.size, 1))
+        rows = max(1, CHUNK // max(references.size * axis.size, 1))
         for i in range(0, n_null, rows):
             block = refs[i : i + rows]
             e = epochs_of(block.ravel()).reshape(block.shape[0], block.shape[1], axis.size)
@@ -517,13 +322,6 @@ def _window(before: float, after: float, span: tuple[float, float], what: str, u
             f"than the record span of {what} ({length:g} {unit}); shorten the window"
         )
     return before, after
-
-
-def _refs(references: Any) -> np.ndarray:
-    ref = finite_array("jump positions", references, ndim=1)
-    if ref.size == 0:
-        raise AeprocError("no jump times to stack on (jumps is empty)")
-    return ref
 
 
 _COMMON_DOC = """\
@@ -599,7 +397,7 @@ def stack_events(
     ([1.0, 0.0], [3, 3])
     """
     span = (float(span[0]), float(span[1]))
-    ref = _refs(references)
+    ref = check_references(references)
     pos = finite_array("event positions", positions, ndim=1)
     if weights is not None:
         weights = finite_array("weights", weights, ndim=1)
@@ -686,7 +484,7 @@ def stack_trace(
         raise AeprocError(f"trace {name} has {y.size} samples; need at least 2 to stack")
     dx = positive("dx", dx)
     step = dx if step is None else positive("step", step)
-    ref = _refs(references)
+    ref = check_references(references)
     span = (float(x0), float(x0) + (y.size - 1) * dx)
     before, after = _window(before, after, span, f"trace {name}", axis_unit)
     k0, k1 = math.floor(before / step + 1e-9), math.floor(after / step + 1e-9)
@@ -711,43 +509,6 @@ def stack_trace(
 # --------------------------------------------------------------------------------------
 # adapter layer: Traces, catalogs and jump tables
 # --------------------------------------------------------------------------------------
-
-
-def _scale(align: str, rate: float | None) -> tuple[float, str]:
-    choice("align", align, ("time", "displacement"))
-    if align == "time":
-        return 1.0, "s"
-    if rate is None:
-        raise AeprocError(
-            "align='displacement' needs displacement_rate_m_per_s (the shear rate, m/s)"
-        )
-    return positive("displacement_rate_m_per_s", rate), "m"
-
-
-def _ns(obj: Any, what: str) -> np.ndarray | None:
-    """int64 ns since the epoch of a jump table / catalog / array, or None if given as floats."""
-    import pandas as pd
-
-    if isinstance(obj, pd.DataFrame):
-        if "onset_ns" not in obj.columns:
-            raise AeprocError(f"{what} has no 'onset_ns' column; columns are {list(obj.columns)}")
-        return obj["onset_ns"].to_numpy(dtype=np.int64)
-    arr = np.asarray(obj)
-    if arr.dtype.kind in "iu":
-        return arr.astype(np.int64)
-    if arr.dtype.kind == "M":
-        return arr.astype("datetime64[ns]").astype(np.int64)
-    return None
-
-
-def _span_ns(span: Any) -> tuple[int, int] | None:
-    from obspy import Trace
-
-    if isinstance(span, Trace):
-        return int(span.stats.starttime.ns), int(span.stats.endtime.ns)
-    if span is not None and all(isinstance(v, (int, np.integer)) for v in span):
-        return int(span[0]), int(span[1])
-    return None
 
 
 @_common_doc
@@ -819,8 +580,8 @@ def stack(
     import pandas as pd
     from obspy import Trace
 
-    scale, axis_unit = _scale(align, displacement_rate_m_per_s)
-    ref_ns = _ns(jumps, "jumps")
+    scale, axis_unit = axis_scale(align, displacement_rate_m_per_s)
+    ref_ns = ns_of(jumps, "jumps")
     common = {"quantiles": quantiles, "n_boot": n_boot, "ci": ci, "n_null": n_null,
               "null_exclusion": null_exclusion, "rng": rng, "axis_unit": axis_unit}
     settings = {"align": align, "displacement_rate_m_per_s": displacement_rate_m_per_s}
@@ -834,8 +595,8 @@ def stack(
                         name=name or data.id, unit=unit, **common)
     elif isinstance(data, pd.DataFrame):
         choice("quantity", quantity, ("counts", "sum"))
-        sp_ns = _span_ns(span)
-        ev_ns = _ns(data, "catalog")
+        sp_ns = span_ns(span)
+        ev_ns = ns_of(data, "catalog")
         if sp_ns is not None:
             if ref_ns is None:
                 raise AeprocError("span is in ns: give jumps as a jump table or int64 ns")
@@ -870,170 +631,6 @@ def stack(
 def _unit_of(column: str) -> str:
     units = {"Vs": "V s", "V2s": "V^2 s", "V": "V", "s": "s", "Pa": "Pa", "N": "N", "J": "J"}
     return units.get(column.rsplit("_", 1)[-1], "")
-
-
-# --------------------------------------------------------------------------------------
-# coincidence statistic (Sect. 4.2.3)
-# --------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class Coincidence:
-    """Fraction of events within a tolerance of a jump, against its null value.
-
-    Attributes
-    ----------
-    tolerance : float
-        Half-width of the coincidence window (axis units, e.g. 5e-6 m = 0.005 mm).
-    unit : str
-        ``"m"`` or ``"s"``.
-    n_events, n_jumps, n_coincident : int
-        Events, jumps, and events with a jump within ``tolerance``.
-    fraction : float
-        ``n_coincident / n_events``.
-    jump_fraction : float
-        Fraction of jumps with at least one event within ``tolerance``.
-    null_fraction : float
-        Analytic null: the fraction of the span covered by the union of the
-        ``± tolerance`` windows, i.e. the probability that an event placed
-        uniformly over the span coincides with a jump.
-    p_value : float
-        Binomial tail ``P(K ≥ n_coincident)``, K ~ Bin(n_events, null_fraction).
-    null_sim_mean, null_sim_std : float
-        Mean and spread of the fraction for ``n_sim`` uniformly placed catalogs.
-    p_value_sim : float
-        ``(1 + #(sim ≥ observed)) / (1 + n_sim)``.
-    n_sim : int
-    """
-
-    tolerance: float
-    unit: str
-    n_events: int
-    n_jumps: int
-    n_coincident: int
-    fraction: float
-    jump_fraction: float
-    null_fraction: float
-    p_value: float
-    null_sim_mean: float
-    null_sim_std: float
-    p_value_sim: float
-    n_sim: int
-
-
-def coincidence_arrays(
-    positions: np.ndarray,
-    references: np.ndarray,
-    *,
-    tolerance: float,
-    span: tuple[float, float],
-    unit: str = "m",
-    n_sim: int = 1000,
-    rng: np.random.Generator | int | None = None,
-) -> Coincidence:
-    """Coincidence statistic of events with jumps, on arrays (see :func:`coincidence`).
-
-    Examples
-    --------
-    >>> c = coincidence_arrays([1.0, 1.001, 5.0], [1.0, 3.0], tolerance=0.01, span=(0, 10),
-    ...                        n_sim=0)
-    >>> c.n_coincident, round(c.null_fraction, 6)
-    (2, 0.004)
-    """
-    from scipy.stats import binom
-
-    tol = positive("tolerance", tolerance)
-    n_sim = positive_int("n_sim", n_sim, minimum=0)
-    ref = np.sort(_refs(references))
-    pos = finite_array("event positions", positions, ndim=1)
-    lo, hi = float(span[0]), float(span[1])
-    if not hi > lo:
-        raise AeprocError(f"span must have end > start, got {span!r}")
-
-    def near(p: np.ndarray) -> np.ndarray:
-        k = np.searchsorted(ref, p)
-        left = np.abs(p - ref[np.maximum(k - 1, 0)])
-        right = np.abs(ref[np.minimum(k, ref.size - 1)] - p)
-        return np.minimum(left, right) <= tol
-
-    hit = near(pos)
-    k = int(hit.sum())
-    n = int(pos.size)
-    if n:
-        srt = np.sort(pos)
-        j = np.searchsorted(srt, ref - tol, side="left")
-        jump_frac = float(np.mean((j < n) & (srt[np.minimum(j, n - 1)] <= ref + tol)))
-    else:
-        jump_frac = 0.0
-    a, b = _merged(ref, tol, lo, hi)
-    p0 = float(np.sum(b - a) / (hi - lo))
-    frac = k / n if n else math.nan
-    p_an = float(binom.sf(k - 1, n, p0)) if n else math.nan
-    sm = ss = ps = math.nan
-    if n_sim and n:
-        r = np.random.default_rng(rng)
-        sims = np.empty(n_sim)
-        rows = max(1, _CHUNK // n)
-        for i in range(0, n_sim, rows):
-            m = min(rows, n_sim - i)
-            sims[i : i + m] = near(r.uniform(lo, hi, size=(m, n)).ravel()).reshape(m, n).mean(1)
-        sm, ss = float(sims.mean()), float(sims.std(ddof=1)) if n_sim > 1 else math.nan
-        ps = float((1 + np.sum(sims >= frac)) / (1 + n_sim))
-    return Coincidence(tolerance=tol, unit=unit, n_events=n, n_jumps=int(ref.size),
-                       n_coincident=k, fraction=frac, jump_fraction=jump_frac, null_fraction=p0,
-                       p_value=p_an, null_sim_mean=sm, null_sim_std=ss, p_value_sim=ps,
-                       n_sim=n_sim)
-
-
-def coincidence(
-    catalog: pd.DataFrame,
-    jumps: pd.DataFrame,
-    *,
-    tolerance: float = 5e-6,
-    align: Align = "displacement",
-    displacement_rate_m_per_s: float | None = None,
-    span: Trace | tuple[int, int],
-    n_sim: int = 1000,
-    rng: np.random.Generator | int | None = None,
-) -> Coincidence:
-    """Fraction of catalog events within ``tolerance`` of a stress jump (Sect. 4.2.3).
-
-    The paper finds "almost every low-frequency event" within 0.005 mm of a stress
-    release. The null value is what that fraction would be if the events were
-    placed uniformly over the record: analytic (the covered fraction of the span,
-    with a binomial p-value) and by simulation (``n_sim`` catalogs).
-
-    Parameters
-    ----------
-    catalog : DataFrame
-        Events with ``onset_ns``.
-    jumps : DataFrame
-        Jump table with ``onset_ns``.
-    tolerance : float
-        Half-width, in m for ``align="displacement"`` (default 5e-6 m = 0.005 mm),
-        in s for ``align="time"``.
-    align : {"displacement", "time"}
-    displacement_rate_m_per_s : float, optional
-        Required for ``align="displacement"``.
-    span : Trace or (start_ns, end_ns)
-        Record span of the catalog.
-    n_sim : int
-        Simulated uniform catalogs (0: analytic null only).
-    rng : numpy.random.Generator or int or None
-
-    Returns
-    -------
-    Coincidence
-    """
-    scale, unit = _scale(align, displacement_rate_m_per_s)
-    sp = _span_ns(span)
-    if sp is None:
-        raise AeprocError("coincidence needs span= as the record's Trace or (start_ns, end_ns)")
-    ev = _ns(catalog, "catalog")
-    ref = _ns(jumps, "jumps")
-    return coincidence_arrays((ev - sp[0]) / 1e9 * scale, (ref - sp[0]) / 1e9 * scale,
-                              tolerance=tolerance, span=(0.0, (sp[1] - sp[0]) / 1e9 * scale),
-                              unit=unit, n_sim=n_sim, rng=rng)
 
 
 # --------------------------------------------------------------------------------------

@@ -12,9 +12,10 @@ import pytest
 from obspy import Trace, UTCDateTime
 
 from aeproc import figures as fg
+from aeproc.coincidence import coincidence
 from aeproc.pipeline import Results
 from aeproc.report import FIGURES, figures, render, report
-from aeproc.stacking import coincidence, stack
+from aeproc.stacking import stack
 
 T0 = UTCDateTime(2014, 6, 26, 12)
 RATE = 3.3e-5  # m/s, the paper's 0.033 mm/s

@@ -7,20 +7,10 @@ import pandas as pd
 import pytest
 from obspy import Trace, UTCDateTime
 
+from aeproc.coincidence import coincidence, coincidence_arrays
+from aeproc.epochs import event_epochs, merged_intervals, null_references, summaries, trace_epochs
 from aeproc.errors import AeprocError
-from aeproc.stacking import (
-    _merged,
-    _null_references,
-    coincidence,
-    coincidence_arrays,
-    event_epochs,
-    load_stacks,
-    save_stacks,
-    stack,
-    stack_events,
-    stack_trace,
-    trace_epochs,
-)
+from aeproc.stacking import load_stacks, save_stacks, stack, stack_events, stack_trace
 
 T0 = UTCDateTime(2014, 6, 26, 12)
 
@@ -213,7 +203,7 @@ def test_no_jumps_and_bad_options_are_clear_errors():
 
 def test_null_references_respect_the_exclusion(rng):
     jumps = np.array([20.0, 50.0, 51.0, 80.0])
-    r = _null_references(jumps, valid=(10.0, 90.0), exclusion=3.0, size=(200, 50), rng=rng,
+    r = null_references(jumps, valid=(10.0, 90.0), exclusion=3.0, size=(200, 50), rng=rng,
                          what="x")
     d = np.abs(r.ravel()[:, None] - jumps[None, :]).min(axis=1)
     assert d.min() >= 3.0
@@ -259,7 +249,7 @@ def test_coincidence_detects_events_at_jumps(rng):
 
 
 def test_merged_intervals_union():
-    a, b = _merged(np.array([5.0, 1.0, 1.5, 9.5]), 0.5, 0.0, 10.0)
+    a, b = merged_intervals(np.array([5.0, 1.0, 1.5, 9.5]), 0.5, 0.0, 10.0)
     assert a.tolist() == [0.5, 4.5, 9.0]
     assert b.tolist() == [2.0, 5.5, 10.0]
 
@@ -296,9 +286,7 @@ def test_hdf5_and_csv_round_trip(tmp_path, rng):
 
 def test_bootstrap_band_width_matches_the_standard_error(rng):
     epochs = rng.normal(3.0, 2.0, size=(400, 1))
-    from aeproc.stacking import _summaries
-
-    out = _summaries(epochs, quantile_levels=(), n_boot=4000, ci=0.95, rng=rng)
+    out = summaries(epochs, quantile_levels=(), n_boot=4000, ci=0.95, rng=rng)
     width = out["ci_high"][0] - out["ci_low"][0]
     assert width == pytest.approx(2 * 1.96 * 2.0 / np.sqrt(400), rel=0.1)
     # 10 %: sampling error of the sample sd (3.5 %) plus bootstrap quantile noise
