@@ -16,14 +16,14 @@ from __future__ import annotations
 
 import math
 import sys
-import time
-import tracemalloc
 from pathlib import Path
 
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from benchmarks._common import peak_mb as _peak_mb
+from benchmarks._common import timed as _timed
 from models.attenuation import (
     Sensor,
     ShearPlane,
@@ -32,23 +32,6 @@ from models.attenuation import (
 )
 
 DTYPE = np.dtype([("ix", "i8"), ("iy", "i8"), ("energy", "f8")])
-
-
-def _timed(fn, repeat=3):
-    best = np.inf
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        out = fn()
-        best = min(best, time.perf_counter() - t0)
-    return best, out
-
-
-def _peak_mb(fn):
-    tracemalloc.start()
-    fn()
-    peak = tracemalloc.get_traced_memory()[1]
-    tracemalloc.stop()
-    return peak / 1e6
 
 
 def _events(n, n_side, rng):

@@ -20,8 +20,6 @@ from __future__ import annotations
 
 import sys
 import tempfile
-import time
-import tracemalloc
 from pathlib import Path
 
 import numpy as np
@@ -32,23 +30,8 @@ from obspy import Stream, Trace, UTCDateTime
 
 from aeproc.io.hdf5 import read_stream, write_stream
 from aeproc.io.mseed import read_mseed
-
-
-def _timed(fn, repeat):
-    best, out = np.inf, None
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        out = fn()
-        best = min(best, time.perf_counter() - t0)
-    return best, out
-
-
-def _peak_mb(fn):
-    tracemalloc.start()
-    fn()
-    peak = tracemalloc.get_traced_memory()[1]
-    tracemalloc.stop()
-    return peak / 2**20
+from benchmarks._common import peak_mb as _peak_mb
+from benchmarks._common import timed as _timed
 
 
 def _record(n, rng):

@@ -21,35 +21,18 @@ from __future__ import annotations
 
 import math
 import sys
-import time
-import tracemalloc
 from pathlib import Path
 
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from benchmarks._common import peak_mb as _peak_mb
+from benchmarks._common import timed as _timed
 from models.contact import GLASS, collision
 from models.excitation import half_sine, half_sine_peak
 from models.response import frf, half_sine_response, respond
 from models.structures import force_chain, paper_force_chain, paper_tetrahedron
-
-
-def _timed(fn, repeat=3):
-    best, out = np.inf, None
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        out = fn()
-        best = min(best, time.perf_counter() - t0)
-    return best, out
-
-
-def _peak_mb(fn) -> float:
-    tracemalloc.start()
-    fn()
-    peak = tracemalloc.get_traced_memory()[1]
-    tracemalloc.stop()
-    return peak / 1e6
 
 
 def _rel(a, ref) -> float:

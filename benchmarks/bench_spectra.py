@@ -19,8 +19,6 @@ Usage::
 from __future__ import annotations
 
 import sys
-import time
-import tracemalloc
 from pathlib import Path
 
 import numpy as np
@@ -28,25 +26,10 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from aeproc.spectra import average_spectrum, event_spectra, spectral_peaks
+from benchmarks._common import peak_mb as _peak_mb
+from benchmarks._common import timed as _timed
 
 FS = 1e6
-
-
-def _timed(fn, repeat=3):
-    best, out = np.inf, None
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        out = fn()
-        best = min(best, time.perf_counter() - t0)
-    return best, out
-
-
-def _peak_mb(fn):
-    tracemalloc.start()
-    fn()
-    peak = tracemalloc.get_traced_memory()[1]
-    tracemalloc.stop()
-    return peak / 1e6
 
 
 def _naive(x, onsets, n, nfft):

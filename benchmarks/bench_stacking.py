@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import sys
 import time
-import tracemalloc
 from pathlib import Path
 
 import numpy as np
@@ -27,23 +26,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from aeproc.stacking import event_epochs, stack_events, stack_trace
-
-
-def _timed(fn, repeat=3):
-    best, out = np.inf, None
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        out = fn()
-        best = min(best, time.perf_counter() - t0)
-    return best, out
-
-
-def _peak_mb(fn):
-    tracemalloc.start()
-    fn()
-    peak = tracemalloc.get_traced_memory()[1]
-    tracemalloc.stop()
-    return peak / 1e6
+from benchmarks._common import peak_mb as _peak_mb
+from benchmarks._common import timed as _timed
 
 
 def _naive(pos, ref, edges, span):

@@ -16,7 +16,6 @@ Usage::
 from __future__ import annotations
 
 import sys
-import time
 import warnings
 from pathlib import Path
 
@@ -25,15 +24,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from aeproc.stats import b_value, fit_power_law
-
-
-def _timed(fn, repeat=3):
-    best, out = np.inf, None
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        out = fn()
-        best = min(best, time.perf_counter() - t0)
-    return best, out
+from benchmarks._common import timed as _timed
 
 
 def table_xmin(quick: bool, rng) -> str:
