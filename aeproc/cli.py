@@ -238,6 +238,30 @@ def _run_stack(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_paper(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "paper", help="regenerate the paper's model figures (one PNG per panel) and summary",
+        description="Compute the model side of the paper's Figs. 1, 2, 3, 5, 10 and 11 into "
+        "DIR (one PNG per panel) with summary.md / summary.csv: each number the paper states "
+        "beside ours, the convention used and where we differ. See docs/paper.md.")
+    p.add_argument("-o", "--out", metavar="DIR", default="paper-output",
+                   help="output folder (default: paper-output)")
+    mode = p.add_mutually_exclusive_group()
+    mode.add_argument("--quick", dest="mode", action="store_const", const="quick",
+                      help="small bundles, coarse grids (seconds)")
+    mode.add_argument("--full", dest="mode", action="store_const", const="full",
+                      help="the paper's sizes, N = 1e5 and 19 600 (default)")
+    p.add_argument("--seed", type=int, default=0, help="root of the random streams (0)")
+    p.set_defaults(func=_run_paper, mode="full")
+
+
+def _run_paper(args: argparse.Namespace) -> int:
+    from aeproc.paper import reproduce
+
+    print(reproduce(args.out, mode=args.mode, seed=args.seed).text())
+    return 0
+
+
 _COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
     _cmd_info,
     _cmd_synth,
@@ -245,6 +269,7 @@ _COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
     _cmd_detect,
     _cmd_report,
     _cmd_stack,
+    _cmd_paper,
 ]
 
 

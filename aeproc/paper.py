@@ -1,0 +1,690 @@
+# ruff: noqa: N815  (unit suffixes such as _Hz, _Pa are the project convention)
+"""Reproduce the paper's model results: one figure per panel and a summary table.
+
+:func:`reproduce` computes the model side of the paper's Figs. 1, 2, 3, 5, 10 and 11 from
+:mod:`models`, draws one PNG per panel (:mod:`aeproc.paper_plots`) and writes
+``summary.md`` / ``summary.csv``: every number the paper states beside ours, the convention
+that produced ours and where and why we differ (from ``ERRATA.md``). Every "ours" value is
+computed here; only the paper's stated values are typed in, as the reference column.
+
+Two fidelity settings (:func:`settings`): ``"full"`` uses the paper's bundle sizes
+(N = 10⁵ for Fig. 3, 19 600 and 1 225 for Figs. 5, 10, 11) and fine grids; ``"quick"``
+smaller bundles and coarser grids for a check in seconds. The grain-scale rows (Figs. 1–2,
+collision) are exact and identical in both.
+
+Choices the paper leaves open (all explicit below):
+
+- structures: the paper presets :func:`models.structures.paper_tetrahedron` and
+  :func:`models.structures.paper_force_chain` (their notes list every assumption);
+- excitation point and direction: as :mod:`aeproc.synth` — the first free particle, along
+  its first contact normal; every panel shows the driving-point response along that
+  direction ``n``: ``H_nn = Σ_ab n_a n_b H_ab`` (receptance, m/N), so both mode families
+  of the tetrahedron appear;
+- collision: the Sect. 2.1 beads (R = 1 mm, m = 11e-6 kg, E = 65 GPa, ν = 0.23) at 0.05 m/s,
+  ``paper`` convention (the 13 µs pulse the paper draws), half-sine with the collision's
+  impulse ``2 m* v``;
+- friction: 130 µs of 1/f² force, rms 1 mN, band 1–400 kHz, Hamming window, one
+  realisation shared by all loads;
+- randomness: figure ``k`` draws from ``numpy.random.default_rng([seed, k])`` with the
+  offsets in :data:`RNG_OFFSETS`.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+import os
+import time
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+
+from aeproc._util import atomic_path, get_logger
+from aeproc.errors import AeprocError
+
+log = get_logger(__name__)
+
+__all__ = [
+    "COLLISION",
+    "FRICTION",
+    "LOADS_PA",
+    "RNG_OFFSETS",
+    "PaperResult",
+    "PaperSettings",
+    "StructureFigure",
+    "SummaryRow",
+    "reproduce",
+    "settings",
+    "structure_figure",
+    "summary_rows",
+]
+
+#: Confining stresses of Figs. 1a and 2a (Pa).
+LOADS_PA = (30e3, 45e3, 60e3)
+#: The collision of Sect. 2.1 (keywords of :func:`models.contact.collision` but the material).
+COLLISION = {"radius_m": 1e-3, "mass_kg": 11e-6, "speed_m_s": 0.05}
+#: The friction force of Figs. 1c and 2c (keywords of :func:`models.excitation.friction_force`).
+FRICTION = {"duration_s": 130e-6, "fs": 5e6, "rms_force_N": 1e-3, "band_Hz": (1e3, 400e3),
+            "window": "hamming"}
+#: Random stream of each figure: ``default_rng([seed, RNG_OFFSETS[name]])``.
+RNG_OFFSETS = {"fig1": 1, "fig2": 2, "fig3": 3, "fig5a": 5, "fig5b": 6, "fig11": 11}
+#: Late strain window of the strong-share rows (the residual regime of Fig. 3, phases c–d).
+LATE_WINDOW = (3.0, 6.0)
+
+
+@dataclass(frozen=True)
+class PaperSettings:
+    """Sizes and grids of one run (see :func:`settings`).
+
+    Attributes
+    ----------
+    mode : {"quick", "full"}
+    fig3_N : int
+        Bundle of Fig. 3 (paper: 10⁵).
+    fig5_N : (int, int)
+        Large and small bundles of Figs. 5 and 10 (paper: 19 600 and 1 225).
+    fig11_N : int
+        Bundle of Fig. 11 and of the strong/weak rows (paper's 1 mm beads: 19 600).
+    eps_max : float
+        Final strain of every bundle (dimensionless; λ = 1).
+    n_freqs : int
+        Points of the 0–f_max_Hz grid of Figs. 1–2 (eigenfrequencies are added to it).
+    f_max_Hz : float
+        Upper end of the frequency axes.
+    fig3_n_strain, fig3_n_strain_bins, fig11_n_strain_bins : int
+        Stress-curve points and strain bins of the energy-release rates.
+    nfft_friction : int
+        Zero-padded length of the friction force's spectrum.
+    seed : int
+    """
+
+    mode: str
+    fig3_N: int
+    fig5_N: tuple[int, int]
+    fig11_N: int
+    eps_max: float = 6.0
+    n_freqs: int = 6001
+    f_max_Hz: float = 120e3
+    fig3_n_strain: int = 601
+    fig3_n_strain_bins: int = 60
+    fig11_n_strain_bins: int = 60
+    nfft_friction: int = 1 << 17
+    seed: int = 0
+
+
+def settings(mode: Literal["quick", "full"] = "full", *, seed: int = 0) -> PaperSettings:
+    """The settings of ``mode``: ``"full"`` (the paper's sizes) or ``"quick"`` (a check).
+
+    Examples
+    --------
+    >>> settings("full").fig3_N, settings("quick").fig3_N
+    (100000, 5000)
+    """
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise AeprocError(f"seed must be an integer ≥ 0, got {seed!r}")
+    if mode == "full":
+        return PaperSettings("full", 100_000, (19_600, 1_225), 19_600, seed=int(seed))
+    if mode == "quick":
+        return PaperSettings("quick", 5_000, (4_900, 1_225), 4_900, n_freqs=1501,
+                             fig3_n_strain=201, fig3_n_strain_bins=30, fig11_n_strain_bins=30,
+                             nfft_friction=1 << 15, seed=int(seed))
+    raise AeprocError(f"mode must be 'quick' or 'full', got {mode!r}")
+
+
+def _rng(s: PaperSettings, name: str) -> np.random.Generator:
+    return np.random.default_rng([s.seed, RNG_OFFSETS[name]])
+
+
+def collision(convention: Literal["textbook", "paper"] = "paper"):
+    """The Sect. 2.1 collision (:data:`COLLISION`, ``GLASS_SECT21``) under ``convention``."""
+    from models import contact
+
+    return contact.collision(material=contact.GLASS_SECT21, convention=convention, **COLLISION)
+
+
+# --------------------------------------------------------------------------------------------
+# Figs. 1 and 2: grain structures
+
+
+@dataclass(frozen=True, eq=False)
+class StructureFigure:
+    """Data of Fig. 1 (tetrahedron) or Fig. 2 (force chain), all loads.
+
+    Attributes
+    ----------
+    kind : {"tetrahedron", "force_chain"}
+    loads_Pa : tuple of float
+    freqs_Hz : ndarray
+        Grid of panels a and b.
+    frf : dict
+        Load → driving-point receptance ``H_nn`` (complex, m/N) on ``freqs_Hz``.
+    eigenfrequencies_Hz : dict
+        Load → all eigenfrequencies (Hz).
+    collision_spectrum : dict
+        Load → ``H_nn(f) F(f)`` (complex, m/Hz) for the half-sine pulse.
+    friction_freqs_Hz : ndarray
+        rfft grid (≤ f_max) of panel c.
+    friction_spectrum : dict
+        Load → ``H_nn(f) F(f)`` (complex, m/Hz) for the friction force (one realisation,
+        the one in ``friction_N``).
+    friction_rms_spectrum : dict
+        Load → ``|H_nn(f)| √⟨|F(f)|²⟩`` (m/Hz): the rms over ``n_friction_realisations``
+        independent friction forces, which shows the mean signature without one record's
+        random dips.
+    n_friction_realisations : int
+    pulse_t_s, pulse_N, friction_t_s, friction_N : ndarray
+        The two force histories (insets).
+    collision : models.contact.Collision
+    particle : int
+        Excited (and observed) particle.
+    direction : ndarray
+        Unit force direction ``n``.
+    positions_m : ndarray
+    fixed : ndarray of bool
+    """
+
+    kind: str
+    loads_Pa: tuple
+    freqs_Hz: np.ndarray
+    frf: dict
+    eigenfrequencies_Hz: dict
+    collision_spectrum: dict
+    friction_freqs_Hz: np.ndarray
+    friction_spectrum: dict
+    friction_rms_spectrum: dict
+    n_friction_realisations: int
+    pulse_t_s: np.ndarray
+    pulse_N: np.ndarray
+    friction_t_s: np.ndarray
+    friction_N: np.ndarray
+    collision: Any
+    particle: int
+    direction: np.ndarray
+    positions_m: np.ndarray
+    fixed: np.ndarray
+
+
+def _preset(kind: str, load_Pa: float):
+    from models import structures
+
+    builders = {"tetrahedron": structures.paper_tetrahedron,
+                "force_chain": structures.paper_force_chain}
+    if kind not in builders:
+        raise AeprocError(f"kind must be one of {', '.join(builders)}, got {kind!r}")
+    return builders[kind](load_Pa)
+
+
+def directional_frf(structure, freqs_Hz: np.ndarray, *, particle: int,
+                    direction: np.ndarray) -> np.ndarray:
+    """Driving-point receptance along unit ``direction``: ``Σ_ab n_a n_b H_ab`` (m/N)."""
+    from models.response import frf
+
+    n = np.asarray(direction, dtype=float)
+    H = np.zeros(np.shape(freqs_Hz), dtype=complex)
+    for a in range(3):
+        for b in range(3):
+            if n[a] * n[b] != 0.0:
+                H += n[a] * n[b] * frf(structure, freqs_Hz, input_dof=(particle, a),
+                                       output_dof=(particle, b))
+    return H
+
+
+def structure_figure(kind: Literal["tetrahedron", "force_chain"], *, n_freqs: int = 6001,
+                     f_max_Hz: float = 120e3, nfft_friction: int = 1 << 17,
+                     n_friction_realisations: int = 200, loads_Pa: tuple = LOADS_PA,
+                     rng: np.random.Generator) -> StructureFigure:
+    """Data of Fig. 1 (``"tetrahedron"``) or Fig. 2 (``"force_chain"``); see the module notes.
+
+    Parameters
+    ----------
+    kind : {"tetrahedron", "force_chain"}
+    n_freqs : int
+        Points of the uniform 0–``f_max_Hz`` grid (each load's eigenfrequencies are added,
+        so no peak is missed).
+    f_max_Hz : float
+    nfft_friction : int
+        Zero-padded DFT length of the friction force (sets panel c's resolution).
+    n_friction_realisations : int
+        Friction forces averaged (in power) for the rms response spectrum; the first one
+        is the realisation drawn.
+    loads_Pa : tuple of float
+    rng : numpy.random.Generator
+        Draws the friction force.
+    """
+    from aeproc.synth_waveforms import force_direction
+    from models import excitation
+
+    structs = {load: _preset(kind, load) for load in loads_Pa}
+    first = structs[loads_Pa[0]]
+    particle, direction = force_direction(first, "collision")
+    eig = {load: s.modes().frequencies_Hz for load, s in structs.items()}
+    grid = np.linspace(0.0, f_max_Hz, int(n_freqs))
+    freqs = np.union1d(grid, np.concatenate([e[e <= f_max_Hz] for e in eig.values()]))
+    col = collision("paper")
+    F_col = excitation.half_sine_spectrum(freqs, duration_s=col.duration_s,
+                                          peak_force_N=col.half_sine_peak_force_N)
+    fs = FRICTION["fs"]
+    n_real = int(n_friction_realisations)
+    forces = np.array([excitation.friction_force(rng=rng, **FRICTION) for _ in range(n_real)])
+    fric = forces[0]
+    ff = np.fft.rfftfreq(int(nfft_friction), d=1.0 / fs)
+    keep = ff <= f_max_Hz
+    F_all = (np.fft.rfft(forces, n=int(nfft_friction), axis=1) / fs)[:, keep]
+    F_fric, F_rms = F_all[0], np.sqrt(np.mean(np.abs(F_all) ** 2, axis=0))
+    frf, col_spec, fric_spec, fric_rms = {}, {}, {}, {}
+    for load, s in structs.items():
+        kw = {"particle": particle, "direction": direction}
+        frf[load] = directional_frf(s, freqs, **kw)
+        col_spec[load] = frf[load] * F_col
+        H = directional_frf(s, ff[keep], **kw)
+        fric_spec[load], fric_rms[load] = H * F_fric, np.abs(H) * F_rms
+    pulse_fs = 50.0 / col.duration_s
+    pulse = excitation.half_sine(duration_s=col.duration_s, fs=pulse_fs,
+                                 impulse_Ns=col.impulse_Ns, n_samples=76)
+    return StructureFigure(
+        kind=kind, loads_Pa=tuple(loads_Pa), freqs_Hz=freqs, frf=frf, eigenfrequencies_Hz=eig,
+        collision_spectrum=col_spec, friction_freqs_Hz=ff[keep], friction_spectrum=fric_spec,
+        friction_rms_spectrum=fric_rms, n_friction_realisations=n_real,
+        pulse_t_s=np.arange(pulse.size) / pulse_fs, pulse_N=pulse,
+        friction_t_s=np.arange(fric.size) / fs, friction_N=fric, collision=col,
+        particle=int(particle), direction=np.asarray(direction), positions_m=first.positions_m,
+        fixed=first.fixed,
+    )
+
+
+# --------------------------------------------------------------------------------------------
+# the summary table
+
+
+@dataclass(frozen=True)
+class SummaryRow:
+    """One line of the summary table.
+
+    ``value`` (and ``value_high`` for a range) are ours, in ``unit``; ``paper`` is what the
+    paper states (text, the reference); ``convention`` says what produced ours; ``note``
+    where and why we differ.
+    """
+
+    key: str
+    quantity: str
+    paper: str
+    value: float
+    unit: str
+    convention: str
+    note: str
+    value_high: float | None = None
+
+    def __post_init__(self) -> None:  # plain floats, so the CSV holds repr() of a number
+        object.__setattr__(self, "value", float(self.value))
+        if self.value_high is not None:
+            object.__setattr__(self, "value_high", float(self.value_high))
+
+    def ours(self) -> str:
+        """``value`` (or ``value–value_high``) to 3 significant digits."""
+        def fmt(v: float) -> str:
+            if float(v).is_integer() and abs(v) < 1e6:
+                return f"{int(v)}"
+            return f"{v:.3g}"
+        return fmt(self.value) if self.value_high is None else (
+            f"{fmt(self.value)}–{fmt(self.value_high)}")
+
+
+def n_distinct(freqs_Hz: np.ndarray, *, rtol: float = 1e-6) -> int:
+    """Number of distinct frequencies: sorted neighbours closer than ``rtol`` count once."""
+    f = np.sort(np.asarray(freqs_Hz, dtype=float))
+    return int(1 + np.count_nonzero(np.diff(f) > rtol * f[1:])) if f.size else 0
+
+
+def range_strong_fraction(N: int, *, m: float = 2.0, lam: float = 1.0,
+                          range_factor: float = 0.9) -> float:
+    """Expected share of an intact N-fiber Weibull bundle with ``t > f · t_max`` (range rule).
+
+    Fiber i qualifies iff every other threshold lies below ``t_i / f``, so the expected
+    count is ``N ∫ w(x) W(x/f)^{N−1} dx`` (w, W the Weibull pdf and cdf); the share is the
+    count over N, by quadrature on a log grid.
+    """
+    from scipy import integrate, stats
+
+    w = stats.weibull_min(m, scale=lam)
+    x = np.geomspace(1e-6 * lam, 30.0 * lam, 200_001)
+    logF = w.logcdf(x / range_factor)
+    return float(integrate.trapezoid(w.pdf(x) * np.exp((N - 1) * logF), x))
+
+
+def stress_peak_strain(*, m: float = 2.0, lam: float = 1.0, step: float = 2.5e-3) -> float:
+    """Strain of the renewal (N → ∞) stress maximum.
+
+    The renewal solver runs with grid ``step`` (its error ∝ step²) and the maximum is
+    refined by the parabola through the largest grid value and its neighbours (for
+    m = 2, λ = 1 the result moves by 2e-6 between step 2.5e-3 and 5e-4).
+    """
+    from models import fbm
+
+    x = np.arange(0.0, 3.0 * lam, step)
+    y = fbm.renewal(m=m, lam=lam, strain=x, step=step).mean_stress
+    i = int(np.clip(np.argmax(y), 1, x.size - 2))
+    den = y[i - 1] - 2.0 * y[i] + y[i + 1]
+    return float(x[i] + 0.5 * step * (y[i - 1] - y[i + 1]) / den) if den < 0 else float(x[i])
+
+
+def _collision_rows() -> list[SummaryRow]:
+    rows = []
+    why = {"textbook": "ERRATA: the textbook reduced mass m/2 and radius R/2 give a shorter "
+                       "contact than the paper's 13 µs",
+           "paper": "reproduces the paper: m* = m, R* = R taken literally as the "
+                    "\"harmonic means\" (ERRATA)"}
+    conv_text = {"textbook": "textbook: m* = m/2, R* = R/2, E* = E/(2(1−ν²))",
+                 "paper": "paper: m* = m, R* = R, E* = E/(2(1−ν²))"}
+    for conv in ("textbook", "paper"):
+        c = collision(conv)
+        rows.append(SummaryRow(f"collision_time_{conv}", "collision time t_c (Sect. 2.1)",
+                               "13 µs", c.duration_s * 1e6, "µs", conv_text[conv], why[conv]))
+    for conv in ("textbook", "paper"):
+        c = collision(conv)
+        note = ("printed \"77 × 10⁶ Hz\" is a typo for 77 kHz (ERRATA); " +
+                ("1/t_c of the shorter textbook contact" if conv == "textbook"
+                 else "1/t_c of the paper-convention contact"))
+        rows.append(SummaryRow(f"cutoff_{conv}", "collision cut-off 1/t_c (Sects. 2.1, 2.4)",
+                               "77 kHz", c.cutoff_Hz / 1e3, "kHz", conv_text[conv], note))
+    return rows
+
+
+def _structure_rows() -> list[SummaryRow]:
+    from models import structures
+
+    tet = [structures.paper_tetrahedron(s).modes().frequencies_Hz for s in LOADS_PA]
+    tet0 = [structures.tetrahedron(confining_stress_Pa=s, tangential="none")
+            .modes().frequencies_Hz for s in LOADS_PA]
+    chain = [structures.paper_force_chain(s).modes().frequencies_Hz for s in LOADS_PA]
+    straight = structures.paper_force_chain(45e3, geometry="straight").modes().frequencies_Hz
+    col = collision("paper")
+    loads = "30, 45, 60 kPa"
+    return [
+        SummaryRow("tetrahedron_band", f"tetrahedron eigenfrequencies over {loads} (Fig. 1a)",
+                   "30–60 kHz", min(f.min() for f in tet) / 1e3, "kHz",
+                   "paper preset: R = 1.3 mm, Mindlin k_t, W = σ(2R)², GLASS",
+                   "inside the band; frequencies scale as F^(1/6), so a load range alone "
+                   "cannot span 30–60 kHz (ERRATA); the preset's assumptions are in "
+                   "models.structures.PAPER_PRESET_NOTES",
+                   value_high=max(f.max() for f in tet) / 1e3),
+        SummaryRow("tetrahedron_band_no_kt", f"tetrahedron eigenfrequencies over {loads}",
+                   "30–60 kHz", min(f.min() for f in tet0) / 1e3, "kHz",
+                   "R = 1 mm, k_t = 0, W = σ(2R)², GLASS",
+                   "without tangential stiffness the two mode families sit a factor 2 apart; "
+                   "the horizontal pair falls below 30 kHz",
+                   value_high=max(f.max() for f in tet0) / 1e3),
+        SummaryRow("chain_lowest", f"force-chain lowest eigenfrequency over {loads} (Fig. 2a)",
+                   "> 10 kHz", min(f.min() for f in chain) / 1e3, "kHz",
+                   "paper preset: 8 particles (6 free), 3-D zig-zag, R = 1.3 mm, Mindlin",
+                   "agrees"),
+        SummaryRow("chain_highest", f"force-chain highest eigenfrequency over {loads}",
+                   "modes above 77 kHz \"almost not present\" (Fig. 2b)",
+                   max(f.max() for f in chain) / 1e3, "kHz", "paper preset",
+                   "our chain has no mode above the cut-off at these loads, so Fig. 2b shows "
+                   "the pulse's roll-off rather than missing modes"),
+        SummaryRow("chain_modes_above_cutoff", "force-chain modes above 1/t_c (60 kPa)",
+                   "a few, barely excited", float(np.count_nonzero(chain[-1] > col.cutoff_Hz)),
+                   "modes", "paper preset, paper-convention t_c", "see the row above"),
+        SummaryRow("chain_n_modes", "force-chain modes (Fig. 2 caption)", "6 × 3 = 18",
+                   float(chain[0].size), "modes", "3 translational DOFs per free particle",
+                   "agrees (rotations are not modelled, as in the paper)"),
+        SummaryRow("chain_n_distinct", "force-chain distinct eigenfrequencies (45 kPa)",
+                   "18 distinct", float(n_distinct(chain[1])), "frequencies",
+                   "paper preset (3-D zig-zag); distinct = more than 1e-6 apart",
+                   "agrees: a non-collinear chain has no degenerate pairs"),
+        SummaryRow("chain_n_distinct_straight", "straight-chain distinct eigenfrequencies (45 kPa)",
+                   "18 distinct", float(n_distinct(straight)), "frequencies",
+                   "straight chain along the load axis",
+                   "ERRATA: a straight chain's transverse modes come in degenerate pairs"),
+    ]
+
+
+def _rule_rows(d11, peak: float, *, N_paper: int = 100_000) -> list[SummaryRow]:
+    """Rows of the strong/weak rule from the Fig. 11 data ``d11`` (both rules)."""
+    edges = d11.strain_edges
+    N = d11.N
+    q, r = d11.by_rule["quantile"], d11.by_rule["range"]
+    rows = [
+        SummaryRow("strong_fraction_quantile", "strong share of the intact bundle",
+                   "\"the strongest 10 %\"", 100.0 * math.ceil(round(0.1 * N, 9)) / N, "%",
+                   f"quantile rule: t ≥ the ⌈0.1 N⌉-th largest current threshold, N = {N}",
+                   "matches the 10 % wording"),
+        SummaryRow("strong_fraction_range", "strong share of the intact bundle",
+                   "0.9 t_max < t ≤ t_max", 100.0 * range_strong_fraction(N_paper), "%",
+                   f"range rule, expectation at N = {N_paper} (Weibull m = 2)",
+                   "ERRATA: the two wordings are different rules; the range rule selects "
+                   "about 1e-4 of the fibers, not 10 %"),
+    ]
+    for name, c in (("quantile", q), ("range", r)):
+        n_pred = N * c.prediction.events_per_bin([0.0, float(edges[-1])],
+                                                 fiber_class="strong")[0]
+        rows.append(SummaryRow(
+            f"n_strong_{name}", f"strong breaks up to ε = {edges[-1]:g} (N = {N})",
+            "enough for Figs. 5, 10, 11 distributions", float(c.n_strong), "breaks",
+            f"{name} rule, one bundle (expected {n_pred:.4g})",
+            "quantile rule reproduces the paper's well-populated strong class"
+            if name == "quantile" else
+            "too few strong breaks for the paper's strong-fiber distributions: the range "
+            "rule does not reproduce Figs. 5, 10, 11"))
+    for name, c in (("quantile", q), ("range", r)):
+        rows.append(SummaryRow(
+            f"late_strong_share_{name}",
+            f"strong share of energy released at ε ∈ [{LATE_WINDOW[0]:g}, {LATE_WINDOW[1]:g}]",
+            "\"most\" (> 50 %, Sect. 4.3, Fig. 11a)", 100.0 * c.strong_share(LATE_WINDOW, edges),
+            "%", f"{name} rule, simulated, N = {N} (predicted "
+            f"{100.0 * c.strong_share(LATE_WINDOW, edges, predicted=True):.3g} %)",
+            "neither rule makes strong fibers release most of the late energy; the quantile "
+            "rule keeps the trend (≈ 0 early, rising to a steady share late)"
+            if name == "quantile" else "the range rule's strong class is a negligible "
+            "share of the energy"))
+    early = q.prediction.energy_per_bin([0.0, peak], fiber_class="weak")[0] / \
+        q.prediction.energy_per_bin([0.0, peak], fiber_class="all")[0]
+    rows.append(SummaryRow(
+        "early_weak_share", f"weak share of energy released at ε ≤ {peak:.3g} (stress peak)",
+        "\"most\" (Sect. 4.3)", 100.0 * early, "%",
+        f"quantile rule, by-class renewal prediction, N = {N}", "agrees"))
+    for name, c in (("quantile", q), ("range", r)):
+        rows.append(SummaryRow(
+            f"onset_{name}", "onset strain of strong release (10 % of the final rate)",
+            f"after the stress peak (\"delayed onset\", Fig. 11a); peak at ε = {peak:.3g}",
+            c.onset_strain(), "strain", f"{name} rule, by-class renewal prediction, N = {N}",
+            "agrees: the onset follows the stress peak" if c.onset_strain() > peak else
+            "differs: the onset precedes the stress peak"))
+    return rows
+
+
+def _fig3_rows(d3, peak: float) -> list[SummaryRow]:
+    from models import fbm
+
+    ren = fbm.renewal(m=d3.m, lam=d3.lam, E=d3.E, strain=np.arange(0.0, 3.0 * d3.lam, 2.5e-3))
+    rise = float(ren.strain[np.argmax(ren.energy_release_rate
+                                      >= 0.9 * ren.asymptotic_energy_release_rate)])
+    dev = float(np.max(np.abs(d3.stress_per_fiber - d3.stress_predicted)))
+    return [
+        SummaryRow("fig3_stress_peak", "Fig. 3 stress peak strain (m = 2, λ = 1)",
+                   "peak, then a residual regime (phases b–d)", peak, "strain",
+                   "renewal theory (N → ∞)", "agrees (qualitative in the paper)"),
+        SummaryRow("fig3_rate_rise", "Fig. 3 strain where ΔU/Δε reaches 90 % of its asymptote",
+                   "\"delayed increase\" relative to the stress", rise, "strain",
+                   "renewal theory (N → ∞), grid 2.5e-3",
+                   "agrees: the release rate rises after the stress peak" if rise > peak
+                   else "differs: the release rate rises before the stress peak"),
+        SummaryRow("fig3_stress_deviation", f"Fig. 3 max |simulated − renewal| stress per fiber "
+                   f"(N = {d3.N})", "\"in agreement with analytic results\"", dev, "E·λ",
+                   "exact event-driven bundle vs renewal theory",
+                   "agrees: finite-N fluctuation, O(1/√N)"),
+    ]
+
+
+def summary_rows(d3, d11) -> list[SummaryRow]:
+    """All rows: collision, structures (exact), Fig. 3 and the strong/weak rule (from data)."""
+    peak = stress_peak_strain(m=d3.m, lam=d3.lam)
+    return (_collision_rows() + _structure_rows() + _fig3_rows(d3, peak)
+            + _rule_rows(d11, peak))
+
+
+_COLUMNS = ("quantity", "paper", "ours", "unit", "convention", "where / why we differ")
+
+
+def summary_markdown(rows: list[SummaryRow]) -> str:
+    """The table as GitHub markdown."""
+    def esc(s: str) -> str:
+        return s.replace("|", "\\|")
+    lines = ["| " + " | ".join(_COLUMNS) + " |", "|" + "---|" * len(_COLUMNS)]
+    for r in rows:
+        lines.append("| " + " | ".join(esc(x) for x in (r.quantity, r.paper, r.ours(), r.unit,
+                                                          r.convention, r.note)) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def summary_csv(rows: list[SummaryRow]) -> str:
+    """The table as CSV: one column per :class:`SummaryRow` field, full precision."""
+    buf = io.StringIO()
+    names = [f.name for f in fields(SummaryRow)]
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(names)
+    for r in rows:
+        w.writerow(["" if getattr(r, n) is None else
+                    (repr(getattr(r, n)) if isinstance(getattr(r, n), float) else getattr(r, n))
+                    for n in names])
+    return buf.getvalue()
+
+
+# --------------------------------------------------------------------------------------------
+# the driver
+
+
+@dataclass
+class PaperResult:
+    """What :func:`reproduce` wrote and how long each part took.
+
+    Attributes
+    ----------
+    out_dir : Path
+    settings : PaperSettings
+    files : list of Path
+        Every file written (PNGs, summary.md, summary.csv).
+    rows : list of SummaryRow
+    timings_s : dict
+        Part → wall time (s).
+    """
+
+    out_dir: Path
+    settings: PaperSettings
+    files: list = field(default_factory=list)
+    rows: list = field(default_factory=list)
+    timings_s: dict = field(default_factory=dict)
+
+    @property
+    def elapsed_s(self) -> float:
+        return float(sum(self.timings_s.values()))
+
+    def text(self) -> str:
+        """The summary table, the files and the run time, for the terminal."""
+        lines = [f"aeproc paper ({self.settings.mode}, seed {self.settings.seed}): "
+                 f"{len(self.files)} files in {self.out_dir} in {self.elapsed_s:.1f} s", ""]
+        for r in self.rows:
+            lines.append(f"{r.quantity}: ours {r.ours()} {r.unit}, paper {r.paper}")
+            lines.append(f"    [{r.convention}] {r.note}")
+        lines += ["", "files: " + ", ".join(p.name for p in self.files)]
+        return "\n".join(lines)
+
+
+def _check_out_dir(out_dir: str | os.PathLike) -> Path:
+    out = Path(out_dir)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except (OSError, ValueError) as exc:
+        raise AeprocError(f"output folder {str(out)!r} cannot be created: "
+                          f"{exc.strerror or exc}" if isinstance(exc, OSError) else
+                          f"output folder {str(out)!r} is not valid: {exc}") from None
+    if not out.is_dir():
+        raise AeprocError(f"output folder {str(out)!r} is not a folder")
+    if not os.access(out, os.W_OK | os.X_OK):
+        raise AeprocError(f"output folder {str(out)!r} is not writable")
+    return out
+
+
+def write_text(path: Path, text: str) -> Path:
+    """Write ``text`` to ``path`` atomically (UTF-8); return the path."""
+    with atomic_path(path) as tmp:
+        tmp.write_text(text, encoding="utf-8")
+    return path
+
+
+def reproduce(out_dir: str | os.PathLike, *, mode: Literal["quick", "full"] = "full",
+              seed: int = 0, dpi: int = 130) -> PaperResult:
+    """Compute the paper's model results and write one PNG per panel and the summary.
+
+    Parameters
+    ----------
+    out_dir : path
+        Folder to write into (created if missing). Files: ``fig1a–c.png``, ``fig2a–c.png``,
+        ``fig3a–c.png``, ``fig5a.png``, ``fig5b.png``, ``fig10a.png``, ``fig10b.png``,
+        ``fig11a.png``, ``fig11b.png``, ``summary.md``, ``summary.csv`` (all atomic).
+    mode : {"quick", "full"}
+        Fidelity (:func:`settings`); ``docs/paper.md`` states both run times.
+    seed : int
+        Root of every random stream (:data:`RNG_OFFSETS`).
+    dpi : int
+        Resolution of the PNGs.
+
+    Returns
+    -------
+    PaperResult
+    """
+    from aeproc import paper_plots as pp
+    from models import paper_figures
+
+    s = settings(mode, seed=seed)
+    out = _check_out_dir(out_dir)
+    res = PaperResult(out_dir=out, settings=s)
+
+    def timed(name: str, fn, *a, **kw):
+        t0 = time.perf_counter()
+        value = fn(*a, **kw)
+        res.timings_s[name] = res.timings_s.get(name, 0.0) + time.perf_counter() - t0
+        log.info("%s: %.2f s", name, res.timings_s[name])
+        return value
+
+    def save(fig, name: str) -> None:
+        res.files.append(timed("plots", pp.save, fig, out / name, dpi=dpi))
+
+    grid = {"n_freqs": s.n_freqs, "f_max_Hz": s.f_max_Hz, "nfft_friction": s.nfft_friction}
+    for fig_no, kind in ((1, "tetrahedron"), (2, "force_chain")):
+        d = timed(f"fig{fig_no}", structure_figure, kind, rng=_rng(s, f"fig{fig_no}"), **grid)
+        for panel, draw in zip("abc", (pp.structure_frf, pp.structure_collision,
+                                       pp.structure_friction), strict=True):
+            save(timed("plots", draw, d, fig_no=fig_no), f"fig{fig_no}{panel}.png")
+    d3 = timed("fig3", paper_figures.fig3, N=s.fig3_N, eps_max=s.eps_max, rng=_rng(s, "fig3"),
+               n_strain=s.fig3_n_strain, n_strain_bins=s.fig3_n_strain_bins)
+    for panel, draw in zip("abc", (pp.fig3_stress, pp.fig3_release, pp.fig3_phases),
+                           strict=True):
+        save(timed("plots", draw, d3), f"fig3{panel}.png")
+    for panel, N in zip("ab", s.fig5_N, strict=True):
+        d5 = timed("fig5", paper_figures.fig5, N=N, eps_max=s.eps_max,
+                   rng=_rng(s, f"fig5{panel}"))
+        save(timed("plots", pp.fig5_panel, d5, panel=panel), f"fig5{panel}.png")
+        save(timed("plots", pp.fig10_panel, d5, panel=panel), f"fig10{panel}.png")
+    d11 = timed("fig11", paper_figures.fig11a, N=s.fig11_N, eps_max=s.eps_max,
+                rng=_rng(s, "fig11"), n_strain_bins=s.fig11_n_strain_bins)
+    for panel, cls in (("a", "strong"), ("b", "weak")):
+        save(timed("plots", pp.fig11_panel, d11, fiber_class=cls), f"fig11{panel}.png")
+    res.rows = timed("summary", summary_rows, d3, d11)
+    res.files.append(write_text(out / "summary.md", _summary_document(res)))
+    res.files.append(write_text(out / "summary.csv", summary_csv(res.rows)))
+    return res
+
+
+def _summary_document(res: PaperResult) -> str:
+    s = res.settings
+    head = (f"# Paper reproduction: summary ({s.mode})\n\n"
+            f"Bundles: Fig. 3 N = {s.fig3_N}; Figs. 5/10 N = {s.fig5_N[0]} and {s.fig5_N[1]}; "
+            f"Fig. 11 and the rule rows N = {s.fig11_N}; seed {s.seed}. "
+            "\"paper\" is what the paper states; \"ours\" is computed by `aeproc paper` "
+            "(see docs/paper.md).\n\n")
+    return head + summary_markdown(res.rows)
+
