@@ -114,7 +114,7 @@ def peak_memory(N: int) -> str:
 
 
 def stepped(N: int, steps: list[float]) -> str:
-    grid = np.linspace(0, EPS, 501)
+    grid = np.linspace(0, EPS, 997)  # not aligned with the step ends, where the form is exact
     edges = np.linspace(0, EPS, 21)
     exact, dt0 = _timed(fbm.simulate, N, m=M, lam=LAM, eps_max=EPS, rng=np.random.default_rng(3))
     tau0 = exact.stress(grid)
@@ -129,7 +129,8 @@ def stepped(N: int, steps: list[float]) -> str:
         rows.append(f"| {s:g} | {dt:.3f} | {dt / dt0:.2f} | {e_tau:.2e} | {e_u:.2e} | "
                     f"{res.n_strong / max(res.n_events, 1):.4f} |")
     return (f"N = {N:,}, m = 2, ε ≤ 5, same thresholds; errors relative to the exact run's "
-            "maximum (stress on 501 strains, ΔU/Δε on 20 bins); quantile rule.\n\n"
+            "maximum (stress on 997 strains, off the step ends; ΔU/Δε on 20 bins); quantile rule. "
+            "At the step ends themselves the stress is exact.\n\n"
             "| step | time (s) | time / exact | stress error | ΔU/Δε error | strong share |\n"
             "|---|---|---|---|---|---|\n" + "\n".join(rows))
 
@@ -181,9 +182,9 @@ def main(quick: bool = False) -> str:
         "",
         renewal_knob([0.02, 0.01, 0.005, 0.0025]),
         "",
-        "Recommendation: use the exact `simulate` (it is faster than the stepped form at any "
-        "step that resolves the energy-release rate); keep the renewal default step "
-        "(λ/(200 max(1, m))).",
+        "Recommendation: use the exact `simulate`; the stepped form is faster only at steps "
+        "whose ΔU/Δε error is several per cent. Keep the renewal default step "
+        "(λ/(200 max(1, m)), error ~1e-6).",
     ]
     text = "\n".join(parts)
     print(text)
