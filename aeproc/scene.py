@@ -63,8 +63,8 @@ the key names)::
     reference_energy = 0.0            # 0: the mean source energy of the bundle (1 for lists)
 
     [synthesis]                       # fidelity knobs (see benchmarks/bench_synth.py)
-    templates = "shared"              # "shared" (reuse impulse responses) | "per_event"
-    friction_bank = 16                # friction realisations in the shared bank
+    templates = "per_event"           # "per_event" (each event's own force) | "shared"
+    friction_bank = 64                # friction realisations in the shared bank
     template_tol = 1e-4               # template ends where |w| stays below tol · peak
     max_template_s = 0.02             # longest template (ring-down of the force chain)
     filter_order = 4                  # causal Butterworth order of each sensor's band
@@ -453,18 +453,27 @@ class ExcitationSpec:
 
 @dataclass(frozen=True)
 class SynthesisSpec:
-    """Fidelity knobs of the synthesis (measured in ``benchmarks/bench_synth.py``)."""
+    """Fidelity knobs of the synthesis (measured in ``benchmarks/bench_synth.py``).
 
-    templates: Literal["shared", "per_event"] = "shared"
-    friction_bank: int = 16
+    ``templates = "per_event"`` (default, accurate) gives every event its own force — the
+    Hertz collision at its own speed v_ref √(E/E_ref), a fresh friction realisation — all
+    convolved with the reused (exact) structure kernels. ``"shared"`` scales one template
+    per structure × excitation × sensor (friction: one of ``friction_bank`` realisations):
+    faster for dense scenes, but a collision template ignores the speed dependence of the
+    contact time (t_c ∝ v^-1/5), which changes HF V·s by ~10 % (median) for the energy
+    spread of a bundle.
+    """
+
+    templates: Literal["shared", "per_event"] = "per_event"
+    friction_bank: int = 64
     template_tol: float = 1e-4
     max_template_s: float = 0.02
     filter_order: int = 4
     dtype: Literal["float32", "float64"] = "float32"
 
     FIELDS: ClassVar[_FieldMap] = {
-        "templates": (_choice(("shared", "per_event")), "shared"),
-        "friction_bank": (_int(1), 16),
+        "templates": (_choice(("per_event", "shared")), "per_event"),
+        "friction_bank": (_int(1), 64),
         "template_tol": (_range(0.0, 1.0, "neither"), 1e-4),
         "max_template_s": (_pos, 0.02),
         "filter_order": (_int(1), 4),

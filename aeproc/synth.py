@@ -34,9 +34,10 @@ recording one more channel leaves the others unchanged.
 
 What it simplifies: sources are points on the plane Σ; propagation is spreading only
 (Sect. 3.2: no travel time, no intrinsic absorption or scattering, no dispersion); the
-same structure template serves every event of a class (collision speed and friction rms
-scale with √energy; ``templates = "per_event"`` recomputes the chain instead); friction
-realisations of one event at two sensors differ when their internal model rates differ.
+force of an event scales with √energy (collision speed, friction rms) — each event gets its
+own force (``templates = "per_event"``, default) or a shared template scaled by √energy
+(``"shared"``); friction realisations of one event at two sensors differ when their
+internal model rates differ.
 """
 
 # ruff: noqa: N802, N815  (unit suffixes such as _Pa are the project convention)
@@ -463,7 +464,9 @@ def _ae_channel(scene: Scene, plan: Plan, src: pd.DataFrame, sensor: SensorSpec,
         waves = [tpl[(st, ex)][v] * a for st, ex, v, a in
                  zip(src["structure"], src["excitation"], src["variant"], amp, strict=True)]
     else:
-        waves = _per_event_waves(scene, src, sensor, cache, g * view, streams["per_event"])
+        # the same per-event draws at every sensor: a fresh generator from one seed sequence
+        ev_rng = np.random.default_rng(streams["per_event"].bit_generator.seed_seq)
+        waves = _per_event_waves(scene, src, sensor, cache, g * view, ev_rng)
     record = np.zeros(n + max((w.size for w in waves), default=0))
     for o, w in zip(onset, waves, strict=True):
         if o < n and w.size:
@@ -479,7 +482,7 @@ def _ae_channel(scene: Scene, plan: Plan, src: pd.DataFrame, sensor: SensorSpec,
 def _per_event_waves(scene: Scene, src: pd.DataFrame, sensor: SensorSpec,
                      cache: dict[str, Any], gain: np.ndarray,
                      rng: np.random.Generator) -> list[np.ndarray]:
-    """Each event's own chain: collision speed ∝ √energy, a fresh friction realisation."""
+    """Each event's own force (collision speed ∝ √energy, a fresh friction draw), reused kernels."""
     ex = scene.excitation
     chains = {}
     waves = []
@@ -498,7 +501,7 @@ def _per_event_waves(scene: Scene, src: pd.DataFrame, sensor: SensorSpec,
         else:
             f = sw.friction_forces(scene, rms_force_N=ex.friction_rms_force_N * math.sqrt(er),
                                    fs=chain.fs_model, n=1, rng=rng)[0]
-        w = chain.exact(f) * math.sqrt(gn)
+        w = chain.shared(f) * math.sqrt(gn)  # reused kernels: exact, see SensorChain
         waves.append(sw.trim(w, tol=scene.synthesis.template_tol)[0])
     return waves
 

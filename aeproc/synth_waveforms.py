@@ -175,6 +175,7 @@ class SensorChain:
         self.n_model = math.ceil(syn.max_template_s * self.fs_model)
         self.sos = band_sos(sensor.band_Hz, fs=self.fs_model, order=syn.filter_order)
         self.scale = sensor.coupling * sensor.sensitivity * sensor.gain
+        self.tol = syn.template_tol
         self.structure = structure
         self.inputs, self.output_dof = io_dofs(structure, kind)
         self._cache = {} if cache is None else cache
@@ -212,16 +213,33 @@ class SensorChain:
         parts = [(w, self._dof_kernels(dof)) for dof, w in self.inputs]
         return (sum(w * g[0] for w, g in parts), sum(w * g[1] for w, g in parts))
 
+    @property
+    def band_kernels(self) -> tuple[np.ndarray, np.ndarray]:
+        """:attr:`kernels` through the sensor band, in volts per N (computed once).
+
+        The band filter is linear, causal and starts at rest, so filtering the kernels
+        once equals filtering every convolved response (to round-off).
+        """
+        if not hasattr(self, "_band_kernels"):
+            g = np.stack([self._band(g) * self.scale for g in self.kernels])
+            # drop the tail below template_tol (exact to that level; no taper: a kernel that
+            # has not decayed keeps its full length, as a fresh response would)
+            g = trim(g, tol=self.tol, taper=False)
+            self._band_kernels = (g[0], g[1])
+        return self._band_kernels
+
     def shared(self, force_N: np.ndarray) -> np.ndarray:
         """Volts at the sensor rate for ``force_N``, by convolution with the reused kernels."""
         from scipy.signal import fftconvolve
 
-        g0, g1 = self.kernels
+        g0, g1 = self.band_kernels
         f = np.asarray(force_N, dtype=float)[: self.n_model]
-        motion = f[0] * g0
+        volts = np.zeros(self.n_model)
+        volts[: g0.size] = f[0] * g0
         if f.size > 1:
-            motion = motion + fftconvolve(f[1:], g1)[: self.n_model]
-        return self._to_volts(motion)
+            y = fftconvolve(f[1:], g1)[: self.n_model]
+            volts[: y.size] += y
+        return volts[:: self.k]
 
     def exact(self, force_N: np.ndarray) -> np.ndarray:
         """Volts at the sensor rate for ``force_N`` by a fresh ``respond`` computation.
@@ -232,19 +250,21 @@ class SensorChain:
         f[: min(force_N.size, self.n_model)] = force_N[: self.n_model]
         return self._to_volts(sum(w * self._respond(f, dof) for dof, w in self.inputs))
 
-    def _to_volts(self, motion: np.ndarray) -> np.ndarray:
+    def _band(self, motion: np.ndarray) -> np.ndarray:
         from scipy.signal import sosfilt
 
-        if self.sos is not None:
-            motion = sosfilt(self.sos, motion)
-        return self.scale * motion[:: self.k]
+        return sosfilt(self.sos, motion) if self.sos is not None else np.asarray(motion)
+
+    def _to_volts(self, motion: np.ndarray) -> np.ndarray:
+        return self.scale * self._band(motion)[:: self.k]
 
 
-def trim(waveforms: np.ndarray, *, tol: float) -> np.ndarray:
+def trim(waveforms: np.ndarray, *, tol: float, taper: bool = True) -> np.ndarray:
     """Cut the common tail where every variant stays below ``tol`` × its peak.
 
     A waveform that has not decayed to ``tol`` within its length (``max_template_s``)
-    gets a half-cosine taper over its last 10 % instead of a step at the cut.
+    gets a half-cosine taper over its last 10 % instead of a step at the cut (unless
+    ``taper`` is False).
     """
     w = np.atleast_2d(waveforms)
     peak = np.max(np.abs(w), axis=1, keepdims=True)
@@ -252,7 +272,7 @@ def trim(waveforms: np.ndarray, *, tol: float) -> np.ndarray:
     cols = np.flatnonzero(above.any(axis=0))
     n = int(cols[-1]) + 1 if cols.size else 1
     out = np.array(w[:, :n], dtype=float)
-    if n == w.shape[1] and n >= 10:
+    if taper and n == w.shape[1] and n >= 10:
         m = n // 10
         out[:, n - m:] *= 0.5 * (1.0 + np.cos(np.pi * np.arange(1, m + 1) / m))
     return out

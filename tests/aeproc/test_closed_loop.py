@@ -171,8 +171,10 @@ def test_detected_received_energies_follow_the_attenuation_prediction():
 
     s = preset("glass-4mm-60kPa").updated({
         "scene": {"duration_s": 12.0, "channels": ["hf"]},
-        "excitation": {"collision_fraction": 1.0},  # one template per class: a sharp threshold
-        "synthesis": {"max_template_s": 5e-3},
+        # one shared collision template per class: the amplitude threshold is a sharp
+        # received-energy threshold, as in the attenuation model
+        "excitation": {"collision_fraction": 1.0},
+        "synthesis": {"max_template_s": 5e-3, "templates": "shared"},
         "sensors": {"PZT": {"fs_Hz": 500e3, "noise_rms_V": 1e-4}},
     })
     r = synth(s)

@@ -95,7 +95,7 @@ def test_bundle_moments_match_weibull_closed_forms():
     ({"scene": {"start_time": "yesterday"}}, r"scene\.start_time must be an ISO-8601"),
     ({"scene": {"source": "list"}}, r"source = 'list' needs an \[events\] table"),
     ({"excitation": {"collision_fraction": 1.5}}, r"collision_fraction must lie in \[0\.0, 1\.0\]"),
-    ({"synthesis": {"templates": "cached"}}, r"must be one of: shared, per_event"),
+    ({"synthesis": {"templates": "cached"}}, r"must be one of: per_event, shared"),
     ({"extras": {}}, r"unknown table \[extras\]; allowed tables: scene, material"),
 ])
 def test_bad_scene_values_name_the_key_and_what_is_allowed(change, match):

@@ -152,9 +152,10 @@ def test_onset_is_sample_exact_and_the_record_is_causal():
 def test_amplitude_scales_with_root_energy_and_spreading():
     r0 = 0.03
     xs = [0.0, 0.04]  # on the axis and 0.04 m off it: g = r0²/(r0² + x²) = 0.36
-    one = synth(list_scene([0.01], x=xs[0], energy=1.0))
-    four = synth(list_scene([0.01], x=xs[0], energy=4.0))
-    off = synth(list_scene([0.01], x=xs[1], energy=1.0))
+    shared = {"synthesis": {"templates": "shared"}}  # one template scaled by √(E / E_ref)
+    one = synth(list_scene([0.01], x=xs[0], energy=1.0, **shared))
+    four = synth(list_scene([0.01], x=xs[0], energy=4.0, **shared))
+    off = synth(list_scene([0.01], x=xs[1], energy=1.0))  # per-event: same force, √g apart
     a1, a4, ao = (np.abs(r.stream[0].data.astype(float)).max() for r in (one, four, off))
     g = r0**2 / (r0**2 + xs[1] ** 2)
     # 1e-6: float32 samples of the same template scaled by √4 and √g
@@ -273,15 +274,16 @@ def test_precursor_injects_weak_events_at_the_stated_rate():
 
 def test_per_event_templates_equal_shared_at_the_reference_energy():
     s = list_scene([0.01, 0.03], energy=1.0)  # reference energy of a list scene: 1
-    shared = synth(s).stream[0].data
-    per = synth(s.updated({"synthesis": {"templates": "per_event"}})).stream[0].data
+    per = synth(s).stream[0].data  # default: per-event forces
+    shared = synth(s.updated({"synthesis": {"templates": "shared"}})).stream[0].data
     # 1e-6 of the peak: same collision speed and force, float32 records
     np.testing.assert_allclose(per, shared, rtol=0, atol=1e-6 * np.abs(shared).max())
-    far = synth(s.updated({"events": {"source_energy": 9.0}}))
-    far_per = synth(s.updated({"events": {"source_energy": 9.0},
-                               "synthesis": {"templates": "per_event"}}))
-    # at 9× the energy the collision is 3× faster and shorter: the waveforms differ
-    assert not np.allclose(far.stream[0].data, far_per.stream[0].data, atol=1e-3)
+    hot = {"events": {"source_energy": 9.0}}
+    far = synth(s.updated(hot | {"synthesis": {"templates": "shared"}})).stream[0].data
+    far_per = synth(s.updated(hot)).stream[0].data
+    # at 9× the energy the collision is 3× faster and t_c 3^(1/5) shorter: the waveforms
+    # differ by more than float32 round-off, though both carry 3× the reference impulse
+    assert np.abs(far - far_per).max() > 1e-2 * np.abs(far).max()
 
 
 def test_write_round_trips(tmp_path):
