@@ -222,9 +222,9 @@ class SensorChain:
         """
         if not hasattr(self, "_band_kernels"):
             g = np.stack([self._band(g) * self.scale for g in self.kernels])
-            # drop the tail below template_tol (exact to that level; no taper: a kernel that
-            # has not decayed keeps its full length, as a fresh response would)
-            g = trim(g, tol=self.tol, taper=False)
+            # drop the tail below template_tol / 100 (no taper: a kernel that has not decayed
+            # keeps its full length, as a fresh response would)
+            g = trim(g, tol=1e-2 * self.tol, taper=False)
             self._band_kernels = (g[0], g[1])
         return self._band_kernels
 

@@ -154,8 +154,6 @@ def table_throughput(quick: bool) -> str:
     t_shared = None
     for mode in ("shared", "per_event"):
         s = base.updated({"synthesis": {"templates": mode}})
-        if mode == "per_event":
-            s = s.updated({"scene": {"duration_s": min(duration, 2.0)}})
         tracemalloc.start()
         r, dt = _timed(lambda sc=s: synth(sc))
         peak = tracemalloc.get_traced_memory()[1] / 1e6
@@ -164,6 +162,7 @@ def table_throughput(quick: bool) -> str:
         if mode == "shared":
             t_shared = dt / s.duration_s
         ratio = "" if mode == "shared" else f" ({dt / s.duration_s / t_shared:.1f}× shared)"
+        # (kernels, bundle and noise are computed in both modes: the ratio is of whole runs)
         rows.append(f"| {s.name} | {mode} | {s.duration_s:g} | {n:,} | {len(r.sources)} | "
                     f"{dt:.2f}{ratio} | {n / dt / 1e6:.2f} M | {s.duration_s / dt:.1f} | "
                     f"{peak:.0f} |")
