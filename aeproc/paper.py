@@ -23,8 +23,8 @@ Choices the paper leaves open (all explicit below):
 - collision: the Sect. 2.1 beads (R = 1 mm, m = 11e-6 kg, E = 65 GPa, ν = 0.23) at 0.05 m/s,
   ``paper`` convention (the 13 µs pulse the paper draws), half-sine with the collision's
   impulse ``2 m* v``;
-- friction: 130 µs of 1/f² force, rms 1 mN, band 1–400 kHz, Hamming window, one
-  realisation shared by all loads;
+- friction: 130 µs of 1/f² force, rms 1 mN, band 1–400 kHz, Hamming window; one
+  realisation shared by all loads is drawn, beside the rms response over many;
 - randomness: figure ``k`` draws from ``numpy.random.default_rng([seed, k])`` with the
   offsets in :data:`RNG_OFFSETS`.
 """
@@ -44,6 +44,7 @@ import numpy as np
 
 from aeproc._util import atomic_path, get_logger
 from aeproc.errors import AeprocError
+from models._checks import positive_int
 
 log = get_logger(__name__)
 
@@ -98,6 +99,10 @@ class PaperSettings:
         Stress-curve points and strain bins of the energy-release rates.
     nfft_friction : int
         Zero-padded length of the friction force's spectrum.
+    n_friction_realisations : int
+        Friction forces behind the rms response spectrum of panels 1c/2c.
+    dpi : int
+        Resolution of the PNGs.
     seed : int
     """
 
@@ -112,6 +117,8 @@ class PaperSettings:
     fig3_n_strain_bins: int = 60
     fig11_n_strain_bins: int = 60
     nfft_friction: int = 1 << 17
+    n_friction_realisations: int = 200
+    dpi: int = 150
     seed: int = 0
 
 
@@ -130,7 +137,8 @@ def settings(mode: Literal["quick", "full"] = "full", *, seed: int = 0) -> Paper
     if mode == "quick":
         return PaperSettings("quick", 5_000, (4_900, 1_225), 4_900, n_freqs=1501,
                              fig3_n_strain=201, fig3_n_strain_bins=30, fig11_n_strain_bins=30,
-                             nfft_friction=1 << 15, seed=int(seed))
+                             nfft_friction=1 << 15, n_friction_realisations=50, dpi=90,
+                             seed=int(seed))
     raise AeprocError(f"mode must be 'quick' or 'full', got {mode!r}")
 
 
@@ -426,7 +434,8 @@ def _structure_rows() -> list[SummaryRow]:
                    "our chain has no mode above the cut-off at these loads, so Fig. 2b shows "
                    "the pulse's roll-off rather than missing modes"),
         SummaryRow("chain_modes_above_cutoff", "force-chain modes above 1/t_c (60 kPa)",
-                   "a few, barely excited", float(np.count_nonzero(chain[-1] > col.cutoff_Hz)),
+                   "some (\"almost not present\" in Fig. 2b)",
+                   float(np.count_nonzero(chain[-1] > col.cutoff_Hz)),
                    "modes", "paper preset, paper-convention t_c", "see the row above"),
         SummaryRow("chain_n_modes", "force-chain modes (Fig. 2 caption)", "6 × 3 = 18",
                    float(chain[0].size), "modes", "3 translational DOFs per free particle",
@@ -463,7 +472,7 @@ def _rule_rows(d11, peak: float, *, N_paper: int = 100_000) -> list[SummaryRow]:
                                                  fiber_class="strong")[0]
         rows.append(SummaryRow(
             f"n_strong_{name}", f"strong breaks up to ε = {edges[-1]:g} (N = {N})",
-            "enough for Figs. 5, 10, 11 distributions", float(c.n_strong), "breaks",
+            "Figs. 5, 10, 11 draw strong-fiber distributions", float(c.n_strong), "breaks",
             f"{name} rule, one bundle (expected {n_pred:.4g})",
             "quantile rule reproduces the paper's well-populated strong class"
             if name == "quantile" else
@@ -616,7 +625,7 @@ def write_text(path: Path, text: str) -> Path:
 
 
 def reproduce(out_dir: str | os.PathLike, *, mode: Literal["quick", "full"] = "full",
-              seed: int = 0, dpi: int = 130) -> PaperResult:
+              seed: int = 0, dpi: int | None = None) -> PaperResult:
     """Compute the paper's model results and write one PNG per panel and the summary.
 
     Parameters
@@ -629,8 +638,8 @@ def reproduce(out_dir: str | os.PathLike, *, mode: Literal["quick", "full"] = "f
         Fidelity (:func:`settings`); ``docs/paper.md`` states both run times.
     seed : int
         Root of every random stream (:data:`RNG_OFFSETS`).
-    dpi : int
-        Resolution of the PNGs.
+    dpi : int, optional
+        Resolution of the PNGs (default: the mode's, 90 quick, 150 full).
 
     Returns
     -------
@@ -640,6 +649,7 @@ def reproduce(out_dir: str | os.PathLike, *, mode: Literal["quick", "full"] = "f
     from models import paper_figures
 
     s = settings(mode, seed=seed)
+    dpi = s.dpi if dpi is None else positive_int("dpi", dpi)
     out = _check_out_dir(out_dir)
     res = PaperResult(out_dir=out, settings=s)
 
@@ -653,7 +663,8 @@ def reproduce(out_dir: str | os.PathLike, *, mode: Literal["quick", "full"] = "f
     def save(fig, name: str) -> None:
         res.files.append(timed("plots", pp.save, fig, out / name, dpi=dpi))
 
-    grid = {"n_freqs": s.n_freqs, "f_max_Hz": s.f_max_Hz, "nfft_friction": s.nfft_friction}
+    grid = {"n_freqs": s.n_freqs, "f_max_Hz": s.f_max_Hz, "nfft_friction": s.nfft_friction,
+            "n_friction_realisations": s.n_friction_realisations}
     for fig_no, kind in ((1, "tetrahedron"), (2, "force_chain")):
         d = timed(f"fig{fig_no}", structure_figure, kind, rng=_rng(s, f"fig{fig_no}"), **grid)
         for panel, draw in zip("abc", (pp.structure_frf, pp.structure_collision,

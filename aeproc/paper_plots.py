@@ -329,6 +329,10 @@ def fig10_panel(d5, *, panel: str) -> Figure:
             ax.step(*_ccdf(src), where="post", ls=RULE_STYLE[rule], color="0.6",
                     label=f"{rule} rule, undamped ({src.size} breaks)")
     _energy_axis(ax, "strong-fiber energy (E λ²; damped: at the sensor)")
+    from matplotlib.ticker import FuncFormatter, LogLocator
+
+    ax.xaxis.set_major_locator(LogLocator(subs=(1.0, 2.0, 5.0)))  # a short log axis: 1-2-5
+    ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
     ax.set_ylabel("P(energy ≥ x)")
     size = "large bundle (1 mm grains)" if panel == "a" else "small bundle (4 mm grains)"
     ax.set_title(f"Fig. 10{panel}-style — strong fibers, {size}, N = {d5.N}", fontsize=10)
@@ -352,8 +356,10 @@ def fig11_panel(d11, *, fiber_class: str) -> Figure:
                 label=f"{rule} rule, predicted")
         if fiber_class == "strong":
             ax.axvline(c.onset_strain(), color=col, ls=RULE_STYLE[rule], lw=0.8)
-    ax.axvline(d11.stress_peak_strain, color="0.4", ls=":", lw=1.0,
-               label=f"stress peak, ε = {d11.stress_peak_strain:.2f}")
+    from aeproc.paper import stress_peak_strain
+
+    peak = stress_peak_strain(m=d11.m, lam=d11.lam)  # refined, as in the summary table
+    ax.axvline(peak, color="0.4", ls=":", lw=1.0, label=f"stress peak, ε = {peak:.2f}")
     ax.set_xlabel(_STRAIN)
     ax.set_ylabel(f"{fiber_class}-fiber energy-release rate per fiber (E λ)")
     ax.set_xlim(float(e[0]), float(e[-1]))
