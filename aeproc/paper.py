@@ -482,7 +482,7 @@ def _rule_rows(d11, peak: float, *, N_paper: int = 100_000) -> list[SummaryRow]:
         rows.append(SummaryRow(
             f"late_strong_share_{name}",
             f"strong share of energy released at ε ∈ [{LATE_WINDOW[0]:g}, {LATE_WINDOW[1]:g}]",
-            "\"most\" (> 50 %, Sect. 4.3, Fig. 11a)", 100.0 * c.strong_share(LATE_WINDOW, edges),
+            "\"most\" (> 50 %, Sect. 4.4, Fig. 11a)", 100.0 * c.strong_share(LATE_WINDOW, edges),
             "%", f"{name} rule, simulated, N = {N} (predicted "
             f"{100.0 * c.strong_share(LATE_WINDOW, edges, predicted=True):.3g} %)",
             "neither rule makes strong fibers release most of the late energy; the quantile "
@@ -493,7 +493,7 @@ def _rule_rows(d11, peak: float, *, N_paper: int = 100_000) -> list[SummaryRow]:
         q.prediction.energy_per_bin([0.0, peak], fiber_class="all")[0]
     rows.append(SummaryRow(
         "early_weak_share", f"weak share of energy released at ε ≤ {peak:.3g} (stress peak)",
-        "\"most\" (Sect. 4.3)", 100.0 * early, "%",
+        "\"most\" (Sect. 4.4)", 100.0 * early, "%",
         f"quantile rule, by-class renewal prediction, N = {N}", "agrees"))
     for name, c in (("quantile", q), ("range", r)):
         rows.append(SummaryRow(
@@ -598,7 +598,8 @@ class PaperResult:
         for r in self.rows:
             lines.append(f"{r.quantity}: ours {r.ours()} {r.unit}, paper {r.paper}")
             lines.append(f"    [{r.convention}] {r.note}")
-        lines += ["", "files: " + ", ".join(p.name for p in self.files)]
+        lines += ["", "files: " + ", ".join(p.name for p in self.files),
+                  "time: " + ", ".join(f"{k} {v:.1f} s" for k, v in self.timings_s.items())]
         return "\n".join(lines)
 
 
