@@ -25,6 +25,17 @@ def test_atomic_path_leaves_no_partial_file_on_error(tmp_path):
     assert list(tmp_path.iterdir()) == [target]  # no temporary left behind
 
 
+def test_atomic_path_gives_ordinary_file_mode(tmp_path):
+    import os
+
+    with atomic_path(tmp_path / "out.txt") as tmp:
+        tmp.write_text("x")
+    mask = os.umask(0)
+    os.umask(mask)
+    # the mode open() would give a new file: 0666 less the umask (mkstemp alone gives 0600)
+    assert (tmp_path / "out.txt").stat().st_mode & 0o777 == 0o666 & ~mask
+
+
 def test_sha256_file_matches_hashlib(tmp_path):
     p = tmp_path / "x.bin"
     data = bytes(range(256)) * 5000  # 1.28 MB: two chunks of 1 MiB, so chunking is exercised
