@@ -272,7 +272,7 @@ def fig_spectra(
     Figure
     """
     peaks, units, reasons = dict(peaks or {}), dict(units or {}), dict(reasons or {})
-    fig, ax = _axes(axes, 1, len(roles), figsize=(5 * len(roles), 3.8))
+    fig, ax = _axes(axes, 1, len(roles), figsize=(5 * len(roles), 4.2))
     for a, role, tag in zip(ax.flat, roles, "abcd", strict=False):
         sp = spectra.get(role)
         a.set_title(f"({tag}) {ROLE_LABEL.get(role, role)}", fontsize=9, loc="left")
@@ -305,7 +305,9 @@ def fig_spectra(
         a.set_xlim(0, f.max())
         a.set_xlabel("frequency (kHz)")
         a.set_ylabel(f"amplitude ({units.get(role, 'V')})")
-        a.legend(fontsize=8, frameon=False, loc="upper right")
+        # below the panel: inside it the legend collides with peak labels
+        a.legend(fontsize=8, frameon=False, loc="upper center", bbox_to_anchor=(0.5, -0.16),
+                 ncol=3)
     return fig
 
 
