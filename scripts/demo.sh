@@ -8,7 +8,12 @@ PYTHON=${PYTHON:-python3}
 if [ ! -x .venv/bin/python ]; then
     "$PYTHON" -m venv .venv
 fi
-.venv/bin/python -m pip install --quiet --disable-pip-version-check -e .
+# pip's build back-end prints warnings even with --quiet: keep them in a log, show it on failure
+if ! .venv/bin/python -m pip install --quiet --disable-pip-version-check -e . \
+        > .venv/pip-install.log 2>&1; then
+    cat .venv/pip-install.log >&2
+    exit 1
+fi
 if [ "$#" -eq 0 ]; then
     set -- -o demo-output
 fi

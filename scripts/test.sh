@@ -8,6 +8,11 @@ PYTHON=${PYTHON:-python3}
 if [ ! -x .venv/bin/python ]; then
     "$PYTHON" -m venv .venv
 fi
-.venv/bin/python -m pip install --quiet --disable-pip-version-check -e '.[test]'
+# pip's build back-end prints warnings even with --quiet: keep them in a log, show it on failure
+if ! .venv/bin/python -m pip install --quiet --disable-pip-version-check -e '.[test]' \
+        > .venv/pip-install.log 2>&1; then
+    cat .venv/pip-install.log >&2
+    exit 1
+fi
 .venv/bin/python -m ruff check .
 exec .venv/bin/python -m pytest -n 2 "$@"
