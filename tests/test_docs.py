@@ -4,11 +4,13 @@ docs/ run and print what they claim, the README's tour executes, docs/index.md l
 from __future__ import annotations
 
 import ast
+import base64
 import json
 import os
 import re
 import subprocess
 import sys
+from html.parser import HTMLParser
 from pathlib import Path
 
 import pytest
@@ -18,6 +20,9 @@ DOCS = REPO / "docs"
 PYTHON = sys.executable  # the venv's python when pytest runs from .venv
 
 # `tests/models/test_fbm.py::test_energy_balance` (or ``::Class::test``), no parameter brackets
+#: docs written by a script rather than by hand: file -> the script that writes it
+GENERATED = {"performance.md": "benchmarks/run_all.py"}
+
 CITATION = re.compile(r"(tests/[\w/]+\.py)((?:::\w+)+)")
 
 
@@ -69,6 +74,25 @@ def test_citation_check_catches_a_renamed_test(tmp_path):
         ("tests/a/test_x.py", "::test_a")]
 
 
+# --------------------------------------------------------------------------- docs/index.md
+
+
+def test_index_lists_every_doc_and_its_links_exist():
+    index = (DOCS / "index.md").read_text(encoding="utf-8")
+    links = re.findall(r"\]\(([^)#]+)\)", index)
+    docs = sorted(p.name for p in DOCS.iterdir()
+                  if (p.suffix == ".md" and p.name != "index.md")
+                  or p.name.startswith("walkthrough_"))
+    unlisted = [d for d in docs if d not in links]
+    assert not unlisted, f"docs/index.md does not list {unlisted}"
+    absent = [link for link in links if not (DOCS / link).resolve().exists()]
+    # a generated doc may be absent from a checkout; its line must then name its generator
+    lines = {link: next(li for li in index.splitlines() if f"]({link})" in li) for link in absent}
+    missing = [link for link in absent if link not in GENERATED
+               or GENERATED[link] not in lines[link] or not (REPO / GENERATED[link]).is_file()]
+    assert not missing, f"docs/index.md links to missing files {missing}"
+
+
 # --------------------------------------------------------------------------- Vallen walk-through
 
 
@@ -103,3 +127,82 @@ def test_vallen_walkthrough_says_skipped_without_data(tmp_path):
     assert proc.stdout.startswith(
         f"skipped: data not found at {tmp_path / 'nowhere' / 'data' / 'vallen'}")
     assert not (tmp_path / "out").exists()  # nothing written, nothing copied
+
+
+# --------------------------------------------------------------------------- synthetic walk-through
+
+
+def test_synthetic_walkthrough_writes_a_consistent_recording_and_truth(tmp_path):
+    from aeproc import catalog
+    from aeproc.io.experiment import Experiment
+    from aeproc.scene import Scene
+
+    out = _run_walkthrough("walkthrough_synthetic.py", str(tmp_path)).stdout
+    s = json.loads((tmp_path / "summary.json").read_text())
+    scene = Scene.from_toml(tmp_path / "scene.toml")  # the complete scene it was made from
+    assert scene.duration_s == 2.0
+    # the recording: one trace per sensor, duration × rate samples, readable by the
+    # experiment file it wrote (roles from the scene)
+    st = Experiment.load(tmp_path / "experiment.toml").read_stream()
+    assert sorted(tr.stats.aeproc.role for tr in st) == sorted(x.role for x in scene.sensors)
+    for tr in st:
+        assert tr.stats.npts == round(scene.duration_s * scene.sensor(tr.stats.channel).fs_Hz)
+    assert s["read_back_identical"] is True
+    # the truth on disk agrees with what was printed: one row per source and AE sensor
+    sources = catalog.load(tmp_path / "sources.h5")
+    truth = catalog.load(tmp_path / "truth.h5")
+    n_ae = sum(x.role != "force" for x in scene.sensors)
+    assert len(truth) == len(sources) * n_ae == s["n_sources"] * n_ae
+    assert int((sources.fiber_class == "strong").sum()) == s["n_strong"]
+    assert f"{s['n_sources']} source events, {s['n_strong']} strong-fiber breaks" in out
+    for name, row in s["per_sensor"].items():
+        rows = truth[truth.sensor == name]
+        assert row["above_threshold"] == int(
+            (rows.amplitude_V >= scene.sensor(name).threshold_V).sum())
+    # the scored detector: isolated events ≥ 10 σ are found (issue 6 closed-loop target 99 %)
+    assert s["n_isolated_snr10"] >= 50  # enough events for the fraction to mean something
+    assert s["completeness_snr10"] >= 0.99
+    assert len(catalog.load(tmp_path / "pzt_catalog.h5")) == s["n_detected_pzt"]
+
+
+# --------------------------------------------------------------------------- report walk-through
+
+
+class _Images(HTMLParser):
+    """Collect <img src> and every other external reference of an HTML page."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.images: list[str] = []
+        self.external: list[str] = []
+
+    def handle_starttag(self, tag, attrs):
+        a = dict(attrs)
+        if tag == "img":
+            self.images.append(a.get("src") or "")
+        for key in ("src", "href"):
+            v = a.get(key) or ""
+            if v and not v.startswith(("data:", "#")):
+                self.external.append(f"<{tag} {key}={v}>")
+
+
+def test_report_walkthrough_writes_a_self_contained_report(tmp_path):
+    out = _run_walkthrough("walkthrough_report.py", str(tmp_path)).stdout
+    s = json.loads((tmp_path / "summary.json").read_text())
+    html = tmp_path / "report.html"
+    parser = _Images()
+    parser.feed(html.read_text(encoding="utf-8"))
+    assert not parser.external  # one file: nothing to fetch
+    pngs = [base64.b64decode(src.split(",", 1)[1]) for src in parser.images
+            if src.startswith("data:image/png;base64,")]
+    assert len(pngs) == len(parser.images) == s["n_images"] >= 5  # Figs. 7–11 at least
+    assert all(p.startswith(b"\x89PNG\r\n\x1a\n") for p in pngs)  # real PNG data
+    assert f"{s['n_images']} embedded figures" in out
+    assert s["skipped"] == {}  # the sample has every channel: everything is computed
+    # the jumps are the strong-fiber bursts of the known sources, far above chance
+    n, k, p0 = s["n_jumps"], s["n_jumps_with_strong_break"], s["chance_fraction"]
+    assert n >= 20  # the sample README: about 40 jumps ≥ 42 Pa
+    from scipy.stats import binomtest
+
+    assert binomtest(k, n, p0, alternative="greater").pvalue < 1e-3
+    assert f"{k} of {n} jumps hold a strong-fiber break" in out
