@@ -92,7 +92,7 @@ def _sketch(ax: Axes, d) -> None:
     ax.set_aspect("equal")
     ax.autoscale_view()
     lo = pos[:, [0, 2]].min(axis=0) - 3.0 * R
-    hi = pos[:, [0, 2]].max(axis=0) + 1.5 * R
+    hi = pos[:, [0, 2]].max(axis=0) + 3.0 * R  # room for the arrow on either side
     ax.set_xlim(lo[0], hi[0])
     ax.set_ylim(lo[1], hi[1])
     ax.set_xticks([])
