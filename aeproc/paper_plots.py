@@ -356,7 +356,7 @@ def fig11_panel(d11, *, fiber_class: str) -> Figure:
                 label=f"{rule} rule, predicted")
         if fiber_class == "strong":
             ax.axvline(c.onset_strain(), color=col, ls=RULE_STYLE[rule], lw=0.8)
-    from aeproc.paper import stress_peak_strain
+    from aeproc.paper_summary import stress_peak_strain
 
     peak = stress_peak_strain(m=d11.m, lam=d11.lam)  # refined, as in the summary table
     ax.axvline(peak, color="0.4", ls=":", lw=1.0, label=f"stress peak, ε = {peak:.2f}")

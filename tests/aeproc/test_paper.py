@@ -11,7 +11,7 @@ import pytest
 import scipy.linalg
 from scipy import integrate, stats
 
-from aeproc import paper
+from aeproc import paper, paper_summary
 from aeproc.cli import main
 from models import contact, fbm, structures
 
@@ -235,3 +235,16 @@ def test_quick_and_full_are_exclusive(capsys):
 def test_settings_rejects_unknown_mode():
     with pytest.raises(ValueError, match="mode must be 'quick' or 'full', got 'fast'"):
         paper.settings("fast")
+
+
+def test_summary_csv_round_trips_values_and_markdown_escapes_pipes():
+    rows = [paper_summary.SummaryRow("a", "x |y|", "13 µs", np.float64(1 / 3), "µs", "c", "n"),
+            paper_summary.SummaryRow("b", "band", "30–60", 45.5, "kHz", "c", "n",
+                                     value_high=53.125)]
+    back = list(csv.DictReader(paper_summary.summary_csv(rows).splitlines()))
+    assert float(back[0]["value"]) == 1 / 3  # repr of a float is exact
+    assert back[0]["value_high"] == ""
+    assert float(back[1]["value_high"]) == 53.125
+    md = paper_summary.summary_markdown(rows)
+    assert "| x \\|y\\| |" in md  # a pipe in a cell does not split the column
+    assert "| 45.5–53.1 |" in md
