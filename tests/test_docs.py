@@ -206,3 +206,68 @@ def test_report_walkthrough_writes_a_self_contained_report(tmp_path):
 
     assert binomtest(k, n, p0, alternative="greater").pvalue < 1e-3
     assert f"{k} of {n} jumps hold a strong-fiber break" in out
+
+
+# --------------------------------------------------------------------------- README
+
+
+def _fenced(text: str, lang: str) -> list[str]:
+    return re.findall(rf"^```{lang}\n(.*?)^```", text, flags=re.S | re.M)
+
+
+@pytest.mark.slow
+def test_readme_python_blocks_run_in_order(tmp_path):
+    readme = (REPO / "README.md").read_text(encoding="utf-8")
+    blocks = _fenced(readme, "python")
+    assert len(blocks) >= 5  # the tour and the jobs
+    # run from a scratch folder that sees the repository's paths (the README is written
+    # for the repository root): outputs land in tmp_path, the shipped sample is read in place
+    (tmp_path / "sample_waveforms").symlink_to(REPO / "sample_waveforms")
+    script = "\n".join(f"# --- README python block {k}\n{b}" for k, b in enumerate(blocks))
+    # the numbers the README states, read back from its own variables
+    script += ("\nimport json\njson.dump({'tetra_kHz': (s.modes().frequencies_Hz / 1e3).tolist(),"
+               " 'skipped': results.skipped}, open('readme_check.json', 'w'))\n")
+    (tmp_path / "readme_blocks.py").write_text(script, encoding="utf-8")
+    env = dict(os.environ, PYTHONPATH=str(REPO), MPLBACKEND="Agg")
+    proc = subprocess.run([PYTHON, "readme_blocks.py"], cwd=tmp_path, env=env,
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-4000:]
+    # every file the README says it writes is there
+    for name in ("catalog.h5", "synthetic/waveforms.h5", "synthetic/truth.h5", "report.html",
+                 "recording.h5", "stacks.h5"):
+        assert (tmp_path / name).is_file(), name
+    r = json.loads((tmp_path / "readme_check.json").read_text())
+    # the comment "≈ 48.9, 48.9, 50.7 kHz" on paper_tetrahedron(45e3): to its 3 digits
+    assert [round(f, 1) for f in r["tetra_kHz"]] == [48.9, 48.9, 50.7]
+    assert r["skipped"] == {}  # the sample has every channel: nothing is skipped
+
+
+def test_readme_shell_commands_exist():
+    readme = (REPO / "README.md").read_text(encoding="utf-8")
+    two = readme.split("## The two commands", 1)[1].split("\n## ", 1)[0]
+    assert "bash scripts/test.sh" in two  # CI runs exactly this
+    assert "bash scripts/demo.sh" in two  # the main job
+    lines = [li.split("#", 1)[0].strip() for b in _fenced(readme, "bash") for li in b.splitlines()]
+    aeproc_exe = Path(PYTHON).with_name("aeproc")
+    checked = set()
+    for line in lines:
+        words = line.split()
+        if not words:
+            continue
+        if words[0] in ("aeproc", ".venv/bin/aeproc"):
+            cmd = [str(aeproc_exe), words[1], "--help"]
+        elif words[0] == ".venv/bin/python" and words[1].endswith(".py"):
+            cmd = [PYTHON, str(REPO / words[1]), "--help"]
+        elif words[0] == "bash":
+            assert (REPO / words[1]).is_file(), line
+            continue
+        else:
+            continue
+        if tuple(cmd) in checked:
+            continue
+        checked.add(tuple(cmd))
+        proc = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=120)
+        assert proc.returncode == 0, f"{line!r}: {proc.stderr[-1000:]}"
+    subcommands = {c[1] for c in checked if c[0] == str(aeproc_exe)}
+    # the tour shows each job on the command line
+    assert {"detect", "synth", "report", "paper"} <= subcommands
