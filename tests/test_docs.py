@@ -186,6 +186,7 @@ class _Images(HTMLParser):
                 self.external.append(f"<{tag} {key}={v}>")
 
 
+@pytest.mark.slow
 def test_report_walkthrough_writes_a_self_contained_report(tmp_path):
     out = _run_walkthrough("walkthrough_report.py", str(tmp_path)).stdout
     s = json.loads((tmp_path / "summary.json").read_text())
