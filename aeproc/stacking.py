@@ -17,7 +17,9 @@ Three kinds of data are stacked, all through :func:`stack`:
 - the same on plain arrays (:func:`stack_events`, :func:`stack_trace`; the epoch
   arithmetic itself is in :mod:`aeproc.epochs`).
 
-The Sect. 4.2.3 coincidence statistic is in :mod:`aeproc.coincidence`.
+The Sect. 4.2.3 coincidence statistic is in :mod:`aeproc.coincidence`. The result class
+:class:`Stack` is in :mod:`aeproc.stack_result`, :func:`save_stacks` / :func:`load_stacks`
+in :mod:`aeproc.stack_io`; all are importable from here.
 
 Epochs are aligned on time (axis in s) or on shear displacement (axis in m,
 displacement = ``displacement_rate_m_per_s`` × time since the record start).
@@ -48,17 +50,14 @@ Conventions
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 import warnings
-from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
-from pathlib import Path
+from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 
-from aeproc._util import atomic_path, get_logger
+from aeproc._util import get_logger
 from aeproc._version import __version__
 from aeproc.epochs import (
     CHUNK,
@@ -72,194 +71,22 @@ from aeproc.epochs import (
     trace_epochs,
 )
 from aeproc.errors import AeprocError
+from aeproc.stack_io import load_stacks, save_stacks
+from aeproc.stack_result import Significance, Stack
 from models._checks import choice, finite_array, in_range, positive, positive_int
 
 if TYPE_CHECKING:  # pragma: no cover
     import pandas as pd
     from obspy import Trace
 
+__all__ = [
+    "Align", "Significance", "Stack", "load_stacks", "save_stacks", "stack", "stack_events",
+    "stack_trace",
+]
+
 log = get_logger(__name__)
 
 Align = Literal["time", "displacement"]
-
-
-# --------------------------------------------------------------------------------------
-# results
-# --------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class Significance:
-    """A one-sided permutation test of a stack feature against its null stack.
-
-    Attributes
-    ----------
-    window : tuple of float
-        Relative axis interval ``[lo, hi)`` (axis units) the statistic averages over.
-    observed : float
-        Mean of the stack mean over the bins in ``window``.
-    null_mean : float
-        Mean of the same statistic over the null realisations.
-    null_std : float
-        Its standard deviation over the null realisations.
-    p_value : float
-        ``(1 + #(null ≥ observed)) / (1 + n_null)`` for ``alternative="greater"``
-        (``≤`` for ``"less"``); never 0, so it is a valid permutation p-value.
-    n_null : int
-        Number of null realisations.
-    alternative : str
-        ``"greater"`` or ``"less"``.
-    """
-
-    window: tuple[float, float]
-    observed: float
-    null_mean: float
-    null_std: float
-    p_value: float
-    n_null: int
-    alternative: str
-
-    @property
-    def ratio(self) -> float:
-        """``observed / null_mean`` (NaN when the null mean is 0)."""
-        return self.observed / self.null_mean if self.null_mean != 0 else math.nan
-
-
-@dataclass(frozen=True)
-class Stack:
-    """A superposed-epoch stack: epochs on a relative axis and their summaries.
-
-    Attributes
-    ----------
-    name : str
-        Short name (``"stress"``, ``"hf_counts"``, ``"lf_energy"``, ...).
-    unit : str
-        Unit of the stacked values (``"Pa"``, ``"events per bin"``, ``"V s per bin"``).
-    axis : ndarray, shape (n_points,)
-        Relative coordinate of each grid point or bin centre, in ``axis_unit``.
-    axis_unit : str
-        ``"s"`` (aligned on time) or ``"m"`` (aligned on displacement).
-    edges : ndarray, shape (n_points + 1,) or None
-        Relative bin edges for event stacks; None for trace stacks.
-    epochs : ndarray, shape (n_epochs, n_points)
-        One row per reference; NaN where the record does not cover the point.
-    references : ndarray, shape (n_epochs,)
-        The reference positions (axis units, since the record start).
-    mean, median : ndarray, shape (n_points,)
-        NaN-aware summaries over epochs.
-    quantile_levels : tuple of float
-        Levels of the rows of ``quantiles``.
-    quantiles : ndarray, shape (n_levels, n_points)
-    n_epochs : ndarray of int64, shape (n_points,)
-        Number of epochs contributing to each point.
-    ci : float
-        Level of the bootstrap band.
-    ci_low, ci_high : ndarray, shape (n_points,)
-        Percentile bootstrap band of the mean (NaN when ``n_boot == 0``).
-    null : ndarray, shape (n_null, n_points) or None
-        Stack means of the null realisations.
-    kind : str
-        ``"trace"`` or ``"events"``.
-    settings : dict
-        Everything needed to reproduce the stack (window, bins, n_boot, ...).
-    """
-
-    name: str
-    unit: str
-    axis: np.ndarray
-    axis_unit: str
-    edges: np.ndarray | None
-    epochs: np.ndarray
-    references: np.ndarray
-    mean: np.ndarray
-    median: np.ndarray
-    quantile_levels: tuple[float, ...]
-    quantiles: np.ndarray
-    n_epochs: np.ndarray
-    ci: float
-    ci_low: np.ndarray
-    ci_high: np.ndarray
-    null: np.ndarray | None
-    kind: str
-    settings: dict[str, Any] = field(default_factory=dict)
-
-    @property
-    def null_mean(self) -> np.ndarray | None:
-        """Mean over null realisations, per point (None without a null stack)."""
-        return None if self.null is None else self.null.mean(axis=0)
-
-    def null_band(self, level: float | None = None) -> tuple[np.ndarray, np.ndarray] | None:
-        """Central ``level`` interval (default ``ci``) of the null realisations, per point."""
-        if self.null is None:
-            return None
-        level = self.ci if level is None else in_range("level", level, 0, 1, closed="neither")
-        lo, hi = np.quantile(self.null, [(1 - level) / 2, (1 + level) / 2], axis=0)
-        return lo, hi
-
-    def significance(
-        self,
-        window: tuple[float, float],
-        *,
-        alternative: Literal["greater", "less"] = "greater",
-    ) -> Significance:
-        """Permutation test of the mean over ``window`` against the null stack.
-
-        Parameters
-        ----------
-        window : (lo, hi)
-            Relative axis interval in ``axis_unit``; points with ``lo ≤ axis < hi``
-            enter the statistic (e.g. ``(-0.5, 0)`` for the half second before jumps).
-        alternative : {"greater", "less"}
-            Direction of the alternative hypothesis.
-
-        Returns
-        -------
-        Significance
-        """
-        choice("alternative", alternative, ("greater", "less"))
-        if self.null is None:
-            raise AeprocError(f"stack {self.name!r} has no null stack (made with n_null=0)")
-        lo, hi = (float(w) for w in window)
-        sel = (self.axis >= lo) & (self.axis < hi)
-        if not sel.any():
-            raise AeprocError(
-                f"window {window!r} holds no point of stack {self.name!r}, whose axis spans "
-                f"[{self.axis[0]:g}, {self.axis[-1]:g}] {self.axis_unit}"
-            )
-        obs = float(np.nanmean(self.mean[sel]))
-        null = np.nanmean(self.null[:, sel], axis=1)
-        hits = np.sum(null >= obs) if alternative == "greater" else np.sum(null <= obs)
-        return Significance(
-            window=(lo, hi),
-            observed=obs,
-            null_mean=float(null.mean()),
-            null_std=float(null.std(ddof=1)) if null.size > 1 else math.nan,
-            p_value=float((1 + hits) / (1 + null.size)),
-            n_null=int(null.size),
-            alternative=alternative,
-        )
-
-    def to_frame(self) -> pd.DataFrame:
-        """Return the per-point summaries as a tidy DataFrame (one row per point)."""
-        import pandas as pd
-
-        cols: dict[str, Any] = {
-            "stack": self.name,
-            "unit": self.unit,
-            "axis": self.axis,
-            "axis_unit": self.axis_unit,
-            "n_epochs": self.n_epochs,
-            "mean": self.mean,
-            "median": self.median,
-        }
-        for q, row in zip(self.quantile_levels, self.quantiles, strict=True):
-            cols[f"q{q:g}"] = row
-        cols["ci_low"], cols["ci_high"] = self.ci_low, self.ci_high
-        band = self.null_band()
-        if band is not None:
-            cols["null_mean"] = self.null_mean
-            cols["null_low"], cols["null_high"] = band
-        return pd.DataFrame(cols)
 
 
 def _build(
@@ -631,93 +458,3 @@ def stack(
 def _unit_of(column: str) -> str:
     units = {"Vs": "V s", "V2s": "V^2 s", "V": "V", "s": "s", "Pa": "Pa", "N": "N", "J": "J"}
     return units.get(column.rsplit("_", 1)[-1], "")
-
-
-# --------------------------------------------------------------------------------------
-# persistence
-# --------------------------------------------------------------------------------------
-
-_ARRAYS = ("axis", "edges", "epochs", "references", "mean", "median", "quantiles", "n_epochs",
-           "ci_low", "ci_high", "null")
-
-
-def save_stacks(stacks: Mapping[str, Stack] | Sequence[Stack] | Stack, path: str | Path) -> Path:
-    """Write stacks to HDF5 (``.h5``/``.hdf5``) or CSV (``.csv``), atomically.
-
-    HDF5: one group ``stacks/<name>/`` per stack holding every array as a dataset
-    (``axis`` with a ``unit`` attribute, ``mean`` etc. with the value unit), the
-    group attributes ``unit``, ``axis_unit``, ``kind``, ``ci``,
-    ``quantile_levels`` and ``settings`` (JSON), and the file attribute
-    ``aeproc_version``. CSV: the tidy table of :meth:`Stack.to_frame` for all
-    stacks (column ``stack`` names each), summaries only.
-
-    Returns
-    -------
-    Path
-        The written file.
-    """
-    items = _as_list(stacks)
-    path = Path(path)
-    ext = path.suffix.lower()
-    choice("stack file extension", ext, (".h5", ".hdf5", ".csv"))
-    if ext == ".csv":
-        import pandas as pd
-
-        frame = pd.concat([s.to_frame() for s in items], ignore_index=True)
-        with atomic_path(path) as tmp:
-            frame.to_csv(tmp, index=False)
-        return path
-    import h5py
-
-    with atomic_path(path) as tmp, h5py.File(tmp, "w") as f:
-        f.attrs["aeproc_version"] = __version__
-        root = f.create_group("stacks")
-        root.attrs["description"] = "superposed-epoch stacks around stress jumps (aeproc.stacking)"
-        for s in items:
-            g = root.create_group(s.name)
-            for key in ("name", "unit", "axis_unit", "kind"):
-                g.attrs[key] = getattr(s, key)
-            g.attrs["ci"] = s.ci
-            g.attrs["quantile_levels"] = np.asarray(s.quantile_levels, dtype=float)
-            g.attrs["settings"] = json.dumps(s.settings, default=str)
-            for key in _ARRAYS:
-                value = getattr(s, key)
-                if value is None:
-                    continue
-                d = g.create_dataset(key, data=value, compression="gzip" if value.size > 1e4
-                                     else None)
-                d.attrs["unit"] = (s.axis_unit if key in ("axis", "edges", "references")
-                                   else "1" if key == "n_epochs" else s.unit)
-    return path
-
-
-def load_stacks(path: str | Path) -> dict[str, Stack]:
-    """Read the stacks written by :func:`save_stacks` to HDF5, keyed by name."""
-    import h5py
-
-    out = {}
-    with h5py.File(path, "r") as f:
-        if "stacks" not in f:
-            raise AeprocError(f"{path}: no 'stacks' group (groups are {list(f)})")
-        for name, g in f["stacks"].items():
-            arrays = {k: (g[k][()] if k in g else None) for k in _ARRAYS}
-            out[name] = Stack(
-                **arrays, name=str(g.attrs["name"]), unit=str(g.attrs["unit"]),
-                axis_unit=str(g.attrs["axis_unit"]), kind=str(g.attrs["kind"]),
-                ci=float(g.attrs["ci"]),
-                quantile_levels=tuple(float(q) for q in g.attrs["quantile_levels"]),
-                settings=json.loads(g.attrs["settings"]),
-            )
-    return out
-
-
-def _as_list(stacks: Mapping[str, Stack] | Sequence[Stack] | Stack) -> list[Stack]:
-    if isinstance(stacks, Stack):
-        return [stacks]
-    items = list(stacks.values()) if isinstance(stacks, Mapping) else list(stacks)
-    if not items:
-        raise AeprocError("no stacks to save")
-    names = [s.name for s in items]
-    if len(set(names)) != len(names):
-        raise AeprocError(f"stack names must be unique, got {names}")
-    return items
