@@ -41,17 +41,19 @@ COLUMNS: dict[str, tuple[str, str]] = {
     "role": ("", "channel role: force, lf or hf ('' when unknown)"),
     "hit_id": ("", "hit number in the catalog, 0… in time order"),
     "event_id": ("", "event of the hit (hits within the event window); -1 before association"),
-    "onset_sample": ("samples", "trigger (first crossing or STA/LTA on) on the trace's grid"),
+    "onset_sample": ("samples", "arrival on the trace's grid: trigger_sample, or the AIC pick "
+                     "(df.attrs['onset_method'])"),
     "onset_ns": ("ns", "onset time in integer nanoseconds since 1970-01-01 UTC, exact"),
     "onset_s": ("s", "onset time since the start of the record (earliest trace start)"),
     "displacement_m": ("m", "shear displacement at the onset (rate × onset_s); NaN if no rate"),
-    "start_sample": ("samples", "first sample of the feature window (onset minus pretrigger)"),
+    "trigger_sample": ("samples", "trigger: first threshold crossing or STA/LTA on"),
+    "start_sample": ("samples", "first sample of the feature window (trigger minus pretrigger)"),
     "peak_sample": ("samples", "sample of the peak amplitude"),
     "end_sample": ("samples", "last threshold crossing (STA/LTA: last cf ≥ off), inclusive"),
     "amplitude_V": ("V", "peak amplitude |v| at peak_sample, as recorded"),
     "amplitude_dBAE": ("dB_AE", "20 log10(amplitude_V / 1 µV) minus the preamplifier gain"),
-    "rise_time_s": ("s", "(peak_sample - onset_sample) / fs"),
-    "duration_s": ("s", "(end_sample - onset_sample) / fs"),
+    "rise_time_s": ("s", "(peak_sample - trigger_sample) / fs"),
+    "duration_s": ("s", "(end_sample - trigger_sample) / fs"),
     "counts": ("", "positive threshold crossings in the hit (-1 without a threshold)"),
     "counts_to_peak": ("", "positive threshold crossings up to the peak (-1 without a threshold)"),
     "signal_strength_Vs": ("V s", "∫|v| dt over the hit (the paper's AE 'energy')"),
@@ -68,8 +70,8 @@ COLUMNS: dict[str, tuple[str, str]] = {
 PARTIAL_POWER = ("", "fraction of the hit's spectral power in [lo, hi) kHz")
 _PP = re.compile(r"^partial_power_([0-9.e+-]+)_([0-9.e+-]+)kHz$")
 
-_INT_COLS = {"hit_id", "event_id", "onset_sample", "onset_ns", "start_sample", "peak_sample",
-             "end_sample", "counts", "counts_to_peak"}  # fmt: skip
+_INT_COLS = {"hit_id", "event_id", "onset_sample", "onset_ns", "trigger_sample", "start_sample",
+             "peak_sample", "end_sample", "counts", "counts_to_peak"}  # fmt: skip
 _STR_COLS = {"trace_id", "role"}
 
 

@@ -107,6 +107,12 @@ def _cmd_detect(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--hlt-s", type=float, default=0.0, help="hit lockout time (0)")
     p.add_argument("--max-duration-s", type=float, default=None, help="maximum hit duration")
     p.add_argument("--pretrigger-s", type=float, default=0.0, help="pretrigger window (0)")
+    p.add_argument("--onset", choices=("threshold", "aic"), default="threshold",
+                   help="onset times: the trigger (hardware's, default) or the AIC pick")
+    p.add_argument("--aic-pretrigger-s", type=float, default=200e-6,
+                   help="AIC noise window before the trigger (200e-6)")
+    p.add_argument("--aic-post-s", type=float, default=20e-6,
+                   help="least AIC window after the trigger (20e-6)")
     p.add_argument("--sta-s", type=float, help="STA window (STA/LTA methods)")
     p.add_argument("--lta-s", type=float, help="LTA window (STA/LTA methods)")
     p.add_argument("--thr-on", type=float, help="STA/LTA trigger-on level")
@@ -137,6 +143,9 @@ def _run_detect(args: argparse.Namespace) -> int:
         hlt_s=args.hlt_s,
         max_duration_s=args.max_duration_s,
         pretrigger_s=args.pretrigger_s,
+        onset=args.onset,
+        aic_pretrigger_s=args.aic_pretrigger_s,
+        aic_post_s=args.aic_post_s,
         sta_s=args.sta_s,
         lta_s=args.lta_s,
         thr_on=args.thr_on,

@@ -9,6 +9,14 @@ Two layers, as in ObsPy:
   keeps exact times and builds the catalog (:mod:`aeproc.catalog`);
   :func:`detect_files` reads files or an experiment, detects and saves.
 
+Onsets: ``onset="threshold"`` (default) reports the trigger — the first threshold
+crossing (or STA/LTA on), as acquisition hardware does; ``onset="aic"`` refines it
+with the Akaike Information Criterion picker on the waveform (:mod:`aeproc.aic`),
+the sample where the wave leaves the noise. Either way ``trigger_sample`` keeps the
+trigger and the features are measured on the hardware's hit window (trigger to last
+crossing), so only the arrival time (``onset_sample``, ``onset_ns``, ``onset_s``,
+``displacement_m``) depends on the choice.
+
 Times are exact: ``onset_ns = starttime.ns + round(onset_sample · 10⁹ / fs)``
 computed in integer arithmetic by :mod:`aeproc.timing` (never through float
 seconds), so a hit keeps its sample at MHz rates and over days of recording.
@@ -26,6 +34,7 @@ import pandas as pd
 
 from aeproc._util import get_logger, sha256_file
 from aeproc._version import __version__
+from aeproc.aic import aic_onsets
 from aeproc.catalog import empty_catalog, group_events
 from aeproc.chunking import DEFAULT_CHUNK_SAMPLES
 from aeproc.errors import AeprocError
@@ -59,9 +68,15 @@ log = get_logger(__name__)
 
 Method = Literal["threshold", "recursive_stalta", "classic_stalta"]
 _METHODS = ("threshold", "recursive_stalta", "classic_stalta")
+Onset = Literal["threshold", "aic"]
+_ONSETS = ("threshold", "aic")
 
 #: Default hit definition time (s): Vallen's usual 200 µs for small specimens.
 DEFAULT_HDT_S = 200e-6
+#: Default noise window of the AIC picker before the trigger (s).
+DEFAULT_AIC_PRETRIGGER_S = 200e-6
+#: Default least extent of the AIC window after the trigger (s).
+DEFAULT_AIC_POST_S = 20e-6
 
 
 def _aeproc_meta(tr: Trace) -> dict[str, Any]:
@@ -108,6 +123,9 @@ def detect(
     hlt_s: float = 0.0,
     max_duration_s: float | None = None,
     pretrigger_s: float = 0.0,
+    onset: Onset = "threshold",
+    aic_pretrigger_s: float = DEFAULT_AIC_PRETRIGGER_S,
+    aic_post_s: float = DEFAULT_AIC_POST_S,
     sta_s: float | None = None,
     lta_s: float | None = None,
     thr_on: float | None = None,
@@ -143,6 +161,19 @@ def detect(
         Hit definition, peak definition, lockout time, maximum duration and
         pretrigger in seconds (see :func:`aeproc.hits.threshold_hits`).
         ``pretrigger_s`` also applies to STA/LTA hits.
+    onset : {"threshold", "aic"}
+        What ``onset_sample`` (and the onset times) report: the trigger
+        (``"threshold"``, the hardware's hit time: default, so that catalogs
+        compare with Vallen/MISTRAS ones) or the AIC pick (``"aic"``, closer to
+        the physical arrival: earlier by the wave's rise through the threshold;
+        see :mod:`aeproc.aic` and ``docs/features.md``). ``trigger_sample`` always
+        holds the trigger; the features do not depend on it.
+    aic_pretrigger_s, aic_post_s : float
+        AIC window: from ``aic_pretrigger_s`` before the trigger (clipped at the
+        segment start and the previous hit's last crossing) to the peak, but at
+        least ``aic_post_s`` after the trigger (within the hit). The pretrigger
+        must hold enough noise to learn from (≳ 100 samples) and more than the
+        threshold's lag; both only matter for ``onset="aic"``.
     sta_s, lta_s, thr_on, thr_off, max_len_s : float
         STA/LTA window lengths (s), on/off thresholds and maximum trigger length (s).
     warmup_lta : float
@@ -168,7 +199,8 @@ def detect(
     -------
     pandas.DataFrame
         The catalog (columns in :data:`aeproc.catalog.COLUMNS`), one row per hit
-        in time order; ``df.attrs`` holds the settings, inputs and version.
+        in time order; ``df.attrs`` holds the settings, inputs and version, and
+        ``df.attrs["onset_method"]`` says what ``onset_sample`` is.
 
     Examples
     --------
@@ -178,11 +210,24 @@ def detect(
     >>> cat = detect(tr, threshold_V=0.5, hdt_s=50e-6)
     >>> cat[["onset_sample", "onset_ns", "counts"]].values.tolist()
     [[1001, 1704067200001001000, 16]]
+
+    The AIC picker finds where a slowly rising wave leaves the noise (here at 1000,
+    where its first sample is 0 and its second a noise's size), before the trigger:
+
+    >>> rng = np.random.default_rng(0)
+    >>> x = rng.normal(0, 0.01, 5000).astype(np.float32)
+    >>> t = np.arange(400); x[1000:1400] += np.sin(0.3 * t) * (1 - np.exp(-t / 20)) * 0.9**(t / 10)
+    >>> tr = Trace(x, header={"sampling_rate": 1e6, "starttime": UTCDateTime(2024, 1, 1)})
+    >>> cat = detect(tr, threshold_V=0.2, hdt_s=50e-6, onset="aic")
+    >>> cat[["onset_sample", "trigger_sample"]].values.tolist(), cat.attrs["onset_method"]
+    ([[1002, 1005]], 'aic')
     """
     from obspy import Stream, Trace
 
     if method not in _METHODS:
         raise AeprocError(f"Unknown method {method!r}, must be one of: {', '.join(_METHODS)}")
+    if onset not in _ONSETS:
+        raise AeprocError(f"Unknown onset {onset!r}, must be one of: {', '.join(_ONSETS)}")
     if isinstance(data, Trace):
         data = Stream([data])
     if not isinstance(data, Stream):
@@ -271,11 +316,20 @@ def detect(
                 nfft=nfft,
                 name=name,
             )
+            if onset == "aic":
+                f["onset_sample"] = aic_onsets(
+                    seg.data,
+                    w,
+                    pretrigger_samples=seconds_to_samples("aic_pretrigger_s", aic_pretrigger_s, fs),
+                    post_samples=seconds_to_samples("aic_post_s", aic_post_s, fs),
+                    name=name,
+                )
             seg_ns = seg.stats.starttime.ns
             f["onset_ns"] = onset_ns_from(seg_ns, f["onset_sample"].to_numpy(), fs=fs)
             # the segment's first sample on the trace's grid (exact integer arithmetic)
             offset = ns_to_samples(seg_ns - t0_ns, fs)
-            for c in ("start_sample", "onset_sample", "peak_sample", "end_sample"):
+            for c in ("start_sample", "onset_sample", "trigger_sample", "peak_sample",
+                      "end_sample"):  # fmt: skip
                 f[c] = f[c] + offset
             f.insert(0, "trace_id", tid)
             f.insert(1, "role", str(meta.get("role", "") or ""))
@@ -306,6 +360,9 @@ def detect(
             "hlt_s": hlt_s,
             "max_duration_s": max_duration_s,
             "pretrigger_s": pretrigger_s,
+            "onset": onset,
+            "aic_pretrigger_s": aic_pretrigger_s if onset == "aic" else None,
+            "aic_post_s": aic_post_s if onset == "aic" else None,
             "sta_s": sta_s,
             "lta_s": lta_s,
             "thr_on": thr_on,
@@ -317,6 +374,7 @@ def detect(
             "nfft": nfft,
             "roles": list(roles) if roles is not None else None,
         },
+        "onset_method": onset,
         "record_start_ns": int(record_start_ns),
         "displacement_rate_m_per_s": rate,
         "traces": trace_info,

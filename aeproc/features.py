@@ -132,8 +132,10 @@ def hit_features(
     -------
     pandas.DataFrame
         One row per hit, columns as in :data:`aeproc.catalog.COLUMNS`
-        (``start_sample``, ``onset_sample``, ``peak_sample``, ``end_sample``,
-        ``amplitude_V``, …, ``partial_power_<lo>_<hi>kHz``).
+        (``start_sample``, ``onset_sample``, ``trigger_sample``, ``peak_sample``,
+        ``end_sample``, ``amplitude_V``, …, ``partial_power_<lo>_<hi>kHz``);
+        ``onset_sample`` is the trigger here (:func:`aeproc.detect.detect` may
+        refine it with ``onset="aic"``; the features keep the trigger).
 
     Examples
     --------
@@ -165,6 +167,7 @@ def hit_features(
     cols: dict[str, np.ndarray] = {
         "start_sample": windows.start.copy(),
         "onset_sample": windows.trigger.copy(),
+        "trigger_sample": windows.trigger.copy(),
         "peak_sample": windows.peak.copy(),
         "end_sample": windows.end.copy(),
     }

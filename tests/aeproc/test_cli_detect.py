@@ -77,6 +77,27 @@ def test_csv_output_and_stalta(tmp_path, mseed):
     assert cat.attrs["detector"]["method"] == "recursive_stalta"
 
 
+def test_onset_aic_option_matches_the_library_and_works_with_stalta(tmp_path, mseed):
+    from obspy import read
+
+    out = tmp_path / "cat.h5"
+    extra = ["--onset", "aic", "--aic-pretrigger-s", "3e-4", "--aic-post-s", "5e-5"]
+    assert main(["detect", str(mseed), "-o", str(out), *OPTS, *extra]) == 0
+    cat = load(out)
+    ref = detect(read(str(mseed)), threshold_V=0.05, hdt_s=5e-4, pretrigger_s=1e-4, onset="aic",
+                 aic_pretrigger_s=3e-4, aic_post_s=5e-5)  # fmt: skip
+    assert cat.attrs["onset_method"] == "aic"
+    np.testing.assert_array_equal(cat.onset_sample.to_numpy(), ref.onset_sample.to_numpy())
+    # these bursts jump past the threshold at their first sample: both picks agree (±1)
+    assert (np.abs(cat.onset_sample - cat.trigger_sample) <= 1).all()
+    stalta = ["--method", "recursive_stalta", "--sta-s", "2e-4", "--lta-s", "1e-2", "--thr-on",
+              "4", "--thr-off", "1.5", "--onset", "aic"]  # fmt: skip
+    assert main(["detect", str(mseed), "-o", str(tmp_path / "s.h5"), *stalta]) == 0
+    s = load(tmp_path / "s.h5")
+    assert s.attrs["onset_method"] == "aic"
+    assert (s.onset_sample <= s.peak_sample).all()
+
+
 @pytest.mark.parametrize(
     ("extra", "match"),
     [

@@ -290,6 +290,55 @@ def test_detect_chunked_catalog_equals_whole(rng):
     )
 
 
+def test_detect_aic_onset_moves_only_the_arrival(rng):
+    """onset="aic": onset_sample is the AIC pick of each hit's window (array layer), the
+    trigger stays in trigger_sample, and every feature equals the threshold catalog's."""
+    from aeproc.aic import aic_onsets
+
+    x = bursts(rng, 200_000, 1e6, n_bursts=60, dtype=np.float32)
+    tr = _trace(x, fs=1e6, start_ns=1_700_000_000_000_000_000)
+    kw = dict(threshold_V=0.12, hdt_s=80e-6, pretrigger_s=40e-6)
+    thr = detect(tr, **kw)
+    aic = detect(tr, onset="aic", aic_pretrigger_s=150e-6, aic_post_s=10e-6, **kw)
+    assert thr.attrs["onset_method"] == "threshold"
+    assert aic.attrs["onset_method"] == "aic"
+    assert aic.attrs["detector"]["aic_pretrigger_s"] == 150e-6
+    w = threshold_hits(x, fs=1e6, chunk_samples=None, **kw)
+    np.testing.assert_array_equal(thr.onset_sample, w.trigger)
+    np.testing.assert_array_equal(thr.trigger_sample, w.trigger)
+    np.testing.assert_array_equal(aic.trigger_sample, w.trigger)
+    picks = aic_onsets(x, w, pretrigger_samples=150, post_samples=10)
+    np.testing.assert_array_equal(aic.onset_sample, picks)
+    assert (picks != w.trigger).mean() > 0.5  # the refinement does something (accuracy: test_aic)
+    t0 = tr.stats.starttime.ns
+    np.testing.assert_array_equal(aic.onset_ns, t0 + aic.onset_sample.to_numpy() * 1000)
+    same = [c for c in thr.columns if c not in ("onset_sample", "onset_ns", "onset_s",
+                                                "displacement_m")]  # fmt: skip
+    import pandas as pd
+
+    pd.testing.assert_frame_equal(aic[same], thr[same], check_exact=True)
+
+
+def test_detect_aic_chunked_equals_whole_and_respects_gaps(rng):
+    import pandas as pd
+
+    x = bursts(rng, 200_000, 1e6, n_bursts=60, dtype=np.float32)
+    kw = dict(threshold_V=0.12, hdt_s=80e-6, onset="aic", aic_pretrigger_s=300e-6)
+    tr = _trace(x, fs=1e6)
+    whole = detect(tr, chunk_samples=None, **kw)
+    for chunk in (997, 5000, 65_536):
+        pd.testing.assert_frame_equal(detect(tr, chunk_samples=chunk, **kw), whole,
+                                      check_exact=True)  # fmt: skip
+    # a hit right after a gap: its AIC window starts at the segment start, not in the gap
+    y = 0.01 * rng.standard_normal(3000)
+    y[1010:1100] += np.sin(0.7 * np.arange(90))
+    data = np.ma.masked_array(y, mask=np.zeros(3000, bool))
+    data.mask[900:1000] = True
+    cat = detect(_trace(data, fs=1e6), threshold_V=0.3, hdt_s=50e-6, **{"onset": "aic"})
+    assert cat.trigger_sample.tolist() == [1011]
+    assert 1000 <= cat.onset_sample.iloc[0] <= 1011
+
+
 def test_detect_does_not_modify_its_input():
     x = np.ma.masked_array(np.ones(100), mask=np.zeros(100, bool))
     x.mask[40:50] = True
@@ -332,6 +381,20 @@ def test_bad_parameters_are_named(kw, match):
     args.update(kw)
     with pytest.raises(AeprocError, match=match):
         threshold_hits(np.zeros(10), **args)
+
+
+@pytest.mark.parametrize(
+    ("kw", "match"),
+    [
+        (dict(onset="stalta"), r"Unknown onset 'stalta', must be one of: threshold, aic"),
+        (dict(onset="aic", aic_pretrigger_s=-1e-6), r"aic_pretrigger_s must be finite and ≥ 0"),
+        (dict(onset="aic", aic_post_s=np.nan), r"aic_post_s must be finite and ≥ 0"),
+    ],
+)
+def test_bad_onset_options_are_named(kw, match):
+    x = _spikes(1000, [100, 500])
+    with pytest.raises(AeprocError, match=match):
+        detect(_trace(x, fs=1e6), threshold_V=0.5, hdt_s=1e-5, **kw)
 
 
 def test_masked_array_to_array_layer_is_an_error():
