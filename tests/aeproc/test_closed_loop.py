@@ -27,7 +27,7 @@ PZT = {"name": "PZT", "role": "hf", "fs_Hz": 1e6, "band_Hz": [30e3, 80e3],
        "threshold_V": THRESHOLD_V, "hdt_s": 2e-4}
 
 
-def _list_scene(n, *, spacing_s, energy, x, y, duration_s=None, seed=11):
+def _list_scene(n, *, spacing_s, energy, x, y, duration_s=None, seed=11, sensor=PZT):
     t = 0.005 + spacing_s * np.arange(n)
     return Scene.from_dict({
         "scene": {"name": "loop", "duration_s": duration_s or float(t[-1] + 0.02),
@@ -38,7 +38,7 @@ def _list_scene(n, *, spacing_s, energy, x, y, duration_s=None, seed=11):
                    "y_m": list(y), "fiber_class": "weak"},
         "excitation": {"collision_fraction": 0.5},
         "synthesis": {"max_template_s": 5e-3},
-        "sensors": [PZT],
+        "sensors": [sensor],
     })
 
 
@@ -53,14 +53,19 @@ def _match(truth, cat, *, fs, after_s=2e-4):
     return ok, det
 
 
-@pytest.fixture(scope="module")
-def isolated():
+def _isolated_scene(sensor=PZT):
     """600 isolated weak events, 10 ms apart, SNR from ~0.1 to ~200 (log-uniform energies)."""
     rng = np.random.default_rng(5)
     n = 600
     energy = 10 ** rng.uniform(-3, 1.7, n)
     x, y = rng.uniform(-0.07, 0.07, (2, n))
-    r = synth(_list_scene(n, spacing_s=0.010, energy=energy, x=x, y=y))
+    return _list_scene(n, spacing_s=0.010, energy=energy, x=x, y=y, sensor=sensor)
+
+
+@pytest.fixture(scope="module")
+def isolated():
+    """The isolated events synthesized, detected (threshold onsets) and matched to the truth."""
+    r = synth(_isolated_scene())
     cat = detect(r.stream, threshold_V=THRESHOLD_V, hdt_s=2e-4)
     truth = r.truth
     ok, det = _match(truth, cat, fs=1e6)
@@ -99,6 +104,65 @@ def test_onset_error_for_isolated_events(isolated):
           f"median {np.median(phys):.0f} samples (rise through the causal 30–80 kHz band)")
     assert np.median(np.abs(err)) <= 2  # the issue's target, against the clean trigger
     assert np.median(phys) > 0  # a threshold never fires before the waveform starts
+
+
+def _by_trigger(truth, cat, *, after=200):
+    """Row of ``cat`` whose trigger is the first in [onset − 2, onset + after] of each truth row."""
+    order = np.argsort(cat["trigger_sample"].to_numpy(), kind="stable")
+    trig = cat["trigger_sample"].to_numpy()[order]
+    on = truth["onset_sample"].to_numpy()
+    i = np.minimum(np.searchsorted(trig, on - 2), max(trig.size - 1, 0))
+    ok = (trig.size > 0) & (trig[i] >= on - 2) & (trig[i] <= on + after)
+    return ok, order[i]
+
+
+def test_aic_onset_error_against_the_physical_start(isolated):
+    """Issue 6's "median onset error ≤ 2 samples", against the physical start (truth
+    onset_sample), with the threshold and the AIC onsets — NOT met by either, and why.
+
+    The same scene synthesized without noise gives each clean waveform's *emergence*: its
+    first sample with |v| ≥ the noise rms. Before it the wave is below the noise and no
+    picker can place the start from the data; after a Hamming-windowed friction force and a
+    causal 4-pole 30–80 kHz band the waves rise slowly: emergence is a median 14 samples
+    after the physical start (SNR ≥ 10). Measured (isolated, SNR ≥ 10, 258 events): threshold
+    median 29, 90 % 69 samples late; AIC median 22, 90 % 55 (collisions 13, friction 36); AIC
+    − emergence median 6 (threshold 13). The ≤ 2-sample target is met against the clean
+    waveform's own threshold crossing (test_onset_error_for_isolated_events), not here.
+    """
+    r, thr_cat, _ = isolated
+    t = r.truth
+    aic_cat = detect(r.stream, threshold_V=THRESHOLD_V, hdt_s=2e-4, onset="aic")
+    clean = synth(_isolated_scene(dict(PZT, noise_rms_V=0.0))).stream[0].data
+    on = t["onset_sample"].to_numpy()
+    emerge = np.array([np.argmax(np.abs(clean[o : o + 5000]) >= NOISE_V) for o in on])
+    sel = t["isolated"].to_numpy() & (t["snr"].to_numpy() >= 10)
+    # the same hits: only onset_sample differs between the two catalogs
+    np.testing.assert_array_equal(aic_cat["trigger_sample"], thr_cat["trigger_sample"])
+    ok, row = _by_trigger(t, thr_cat)
+    assert ok[sel].mean() >= 0.99  # the hits of the completeness test
+    k = sel & ok
+    errs = {name: cat["onset_sample"].to_numpy()[row[k]] - on[k]
+            for name, cat in (("threshold", thr_cat), ("aic", aic_cat))}  # fmt: skip
+    em, snr = emerge[k], t["snr"].to_numpy()[k]
+    print("\nonset − physical start (samples at 1 MHz), isolated events:")
+    print("  SNR band       n   threshold med / 90 %   AIC med / 90 %   emergence med")
+    for lo, hi in ((10, 20), (20, 40), (40, 100), (100, math.inf), (10, math.inf)):
+        b = (snr >= lo) & (snr < hi)
+        e1, e2 = errs["threshold"][b], errs["aic"][b]
+        print(f"  [{lo:g}, {hi:g})".ljust(14) + f"{b.sum():4d}   "
+              f"{np.median(e1):6.1f} / {np.quantile(e1, 0.9):5.1f}        "
+              f"{np.median(e2):6.1f} / {np.quantile(e2, 0.9):5.1f}      {np.median(em[b]):5.1f}")
+    e_thr, e_aic = errs["threshold"], errs["aic"]
+    target_met = np.median(np.abs(e_aic)) <= 2
+    print(f"  target median |error| ≤ 2 samples against the physical start: "
+          f"{'met' if target_met else 'not met'} (AIC median {np.median(np.abs(e_aic)):.0f})")
+    # why it cannot be met here: most waves stay below the noise for > 2 samples
+    assert np.median(em) > 2
+    # what the AIC achieves: never (in bulk) before the start, and at most a few samples past
+    # the emergence bound where the threshold is ~twice as far past it
+    assert np.quantile(e_aic, 0.05) >= 0  # measured 10 % quantile: 7 samples
+    assert 0 <= np.median(e_aic - em) <= 0.7 * np.median(e_thr - em)  # measured 6 vs 13
+    assert np.median(e_aic) < np.median(e_thr) - 3  # measured 22 vs 29
 
 
 def test_recovered_signal_strength_for_isolated_events(isolated):
