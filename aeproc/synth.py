@@ -27,6 +27,10 @@
    ``hdt_s``) — ``signal_strength_Vs`` (V·s), ``energy_V2s``, first threshold crossing —
    and whether the event is isolated from every other event that rises above the noise.
 
+Steps 1 and 2 are in :mod:`aeproc.synth_sources`, the waveform templates of step 3 in
+:mod:`aeproc.synth_waveforms`, step 4 in :mod:`aeproc.synth_truth`; :func:`synth` puts
+them together.
+
 Randomness: one ``numpy.random.Generator`` (from ``scene.seed`` unless given) is split
 into independent child streams for the bundle, the class/excitation draws, the
 precursor, the friction bank, per-event draws and each sensor's noise, so that
@@ -40,7 +44,7 @@ own force (``templates = "per_event"``, default) or a shared template scaled by 
 internal model rates differ.
 """
 
-# ruff: noqa: N802, N815  (unit suffixes such as _Pa are the project convention)
+# ruff: noqa: N815  (unit suffixes such as _Pa are the project convention)
 from __future__ import annotations
 
 import math
@@ -58,17 +62,28 @@ from aeproc._util import get_logger
 from aeproc._version import __version__
 from aeproc.errors import AeprocError
 from aeproc.scene import Plan, Scene, SensorSpec, load_scene
+from aeproc.synth_sources import (
+    _add_precursors,
+    _bundle_sources,
+    _draw_excitations,
+    _force_volts,
+    _list_sources,
+    _stress_Pa,
+    n_samples,
+    stress_scale_Pa,
+)
+from aeproc.synth_truth import NETWORK, STATION, TRUTH_COLUMNS, _truth_frame, _truth_rows
 
 if TYPE_CHECKING:  # pragma: no cover
     from obspy import Stream
 
 log = get_logger(__name__)
 
-__all__ = ["SynthResult", "synth", "write"]
+__all__ = ["TRUTH_COLUMNS", "SynthResult", "band_noise", "n_samples", "stress_scale_Pa", "synth",
+           "write"]
 
 #: Names of the child random streams, in spawn order (append only: keeps old seeds valid).
 _STREAMS = ("bundle", "draws", "precursor", "bank", "per_event", "noise")
-NETWORK, STATION = "SY", "SHEAR"
 
 
 @dataclass(frozen=True)
@@ -127,14 +142,6 @@ class SynthResult:
             size = Path(path).stat().st_size / 1e6
             lines.append(f"  {kind:10s} {path}  ({size:.2f} MB)")
         return "\n".join(lines)
-
-
-TRUTH_COLUMNS = (
-    "trace_id", "role", "sensor", "hit_id", "event_id", "onset_sample", "onset_ns", "onset_s",
-    "displacement_m", "trigger_sample", "source_energy", "received_energy", "spreading_factor",
-    "in_view", "fiber_class", "structure", "excitation", "variant", "amplitude_V", "snr",
-    "signal_strength_Vs", "energy_V2s", "duration_s", "isolated", "precursor", "x_m", "y_m",
-)
 
 
 # --------------------------------------------------------------------------- public
@@ -253,142 +260,6 @@ def write(result: SynthResult, out_dir: str | os.PathLike[str], *,
         result.experiment.dump(out / "experiment.toml")
         files["experiment"] = out / "experiment.toml"
     return files
-
-
-# --------------------------------------------------------------------------- sources
-
-
-def stress_scale_Pa(scene: Scene) -> float:
-    """Pa of shear stress per unit of bundle stress (E = 1): residual mean = ratio × σ_n."""
-    b = scene.bundle
-    tau_res = b.residual_stress_ratio * scene.load.normal_stress_Pa
-    return tau_res / (b.N * b.residual_stress_per_fiber)
-
-
-def _strain_window(scene: Scene) -> tuple[float, float]:
-    b = scene.bundle
-    u0 = scene.start_displacement_m
-    u1 = u0 + scene.load.displacement_rate_m_per_s * scene.duration_s
-    return u0 / b.displacement_per_strain_m, u1 / b.displacement_per_strain_m
-
-
-def _bundle_sources(scene: Scene, rng: np.random.Generator) -> tuple[pd.DataFrame, Any]:
-    from models import attenuation, fbm
-
-    b = scene.bundle
-    eps0, eps1 = _strain_window(scene)
-    res = fbm.simulate(b.N, m=b.m, lam=b.lam, eps_max=eps1, rng=rng, rule=b.rule,
-                       strong_fraction=b.strong_fraction, range_factor=b.range_factor)
-    ev = res.events
-    ev = ev[ev["strain"] >= eps0]
-    u = ev["strain"] * b.displacement_per_strain_m
-    t = (u - scene.start_displacement_m) / scene.load.displacement_rate_m_per_s
-    keep = (t >= 0) & (t < scene.duration_s)
-    ev, u, t = ev[keep], u[keep], t[keep]
-    plane = attenuation.ShearPlane(scene.plane.length_m, scene.plane.width_m, b.n_side)
-    xyz = plane.positions_m(ev["ix"], ev["iy"])
-    df = pd.DataFrame({
-        "time_s": t,
-        "strain": ev["strain"].astype(float),
-        "displacement_m": u,
-        "fiber": ev["fiber"].astype(np.int64),
-        "ix": ev["ix"].astype(np.int64),
-        "iy": ev["iy"].astype(np.int64),
-        "x_m": xyz[:, 0],
-        "y_m": xyz[:, 1],
-        "threshold": ev["threshold"].astype(float),
-        "source_energy": ev["energy"].astype(float),
-        "fiber_class": np.where(ev["strong"], "strong", "weak"),
-        "stress_drop_Pa": ev["threshold"] * stress_scale_Pa(scene),
-        "precursor": np.zeros(len(ev), dtype=bool),
-    })
-    return df, res
-
-
-def _list_sources(scene: Scene) -> pd.DataFrame:
-    a = scene.events.arrays()
-    n = a["time_s"].size
-    u = scene.start_displacement_m + a["time_s"] * scene.load.displacement_rate_m_per_s
-    return pd.DataFrame({
-        "time_s": a["time_s"], "strain": np.full(n, np.nan), "displacement_m": u,
-        "fiber": np.full(n, -1, dtype=np.int64), "ix": np.full(n, -1, dtype=np.int64),
-        "iy": np.full(n, -1, dtype=np.int64), "x_m": a["x_m"], "y_m": a["y_m"],
-        "threshold": np.full(n, np.nan), "source_energy": a["source_energy"],
-        "fiber_class": a["fiber_class"].astype(str), "stress_drop_Pa": np.full(n, np.nan),
-        "precursor": np.zeros(n, dtype=bool),
-    })
-
-
-def _add_precursors(scene: Scene, src: pd.DataFrame, rng: np.random.Generator) -> pd.DataFrame:
-    """Append weak events at ``rate_Hz`` in the ``window_s`` before each strong event."""
-    pre = scene.precursor
-    if pre is None:
-        return src.reset_index(drop=True)
-    jumps = src.loc[src["fiber_class"] == "strong", "time_s"].to_numpy()
-    counts = rng.poisson(pre.rate_Hz * pre.window_s, size=jumps.size)
-    t = np.repeat(jumps, counts) - rng.uniform(0.0, pre.window_s, size=int(counts.sum()))
-    t = t[t >= 0]
-    n = t.size
-    weak = src.loc[src["fiber_class"] == "weak", "source_energy"].to_numpy()
-    energy = rng.choice(weak, size=n) if weak.size else np.full(n, scene.reference_energy)
-    if scene.source == "bundle":
-        from models import attenuation
-
-        side = scene.bundle.n_side
-        ix, iy = rng.integers(0, side, size=n), rng.integers(0, side, size=n)
-        plane = attenuation.ShearPlane(scene.plane.length_m, scene.plane.width_m, side)
-        xyz = plane.positions_m(ix, iy)
-        x, y = xyz[:, 0], xyz[:, 1]
-    else:
-        ix = iy = np.full(n, -1, dtype=np.int64)
-        x = rng.uniform(-0.5, 0.5, size=n) * scene.plane.length_m
-        y = rng.uniform(-0.5, 0.5, size=n) * scene.plane.width_m
-    u = scene.start_displacement_m + t * scene.load.displacement_rate_m_per_s
-    extra = pd.DataFrame({
-        "time_s": t, "displacement_m": u, "fiber": np.full(n, -1, dtype=np.int64),
-        "ix": ix, "iy": iy, "x_m": x, "y_m": y, "source_energy": energy,
-        "fiber_class": np.full(n, "weak"), "precursor": np.ones(n, dtype=bool),
-    })
-    if scene.source == "bundle":
-        extra["strain"] = u / scene.bundle.displacement_per_strain_m
-    out = pd.concat([src, extra], ignore_index=True)
-    return out.sort_values("time_s", kind="stable").reset_index(drop=True)
-
-
-def _draw_excitations(scene: Scene, src: pd.DataFrame, rng: np.random.Generator) -> pd.DataFrame:
-    n = len(src)
-    collide = rng.random(n) < scene.excitation.collision_fraction
-    variant = rng.integers(0, scene.synthesis.friction_bank, size=n)
-    out = src.copy()
-    out.insert(0, "event_id", np.arange(n, dtype=np.int64))
-    out["structure"] = [scene.structures.for_class(c) for c in out["fiber_class"]]
-    out["excitation"] = np.where(collide, "collision", "friction")
-    out["variant"] = np.where(collide, 0, variant).astype(np.int64)
-    return out
-
-
-# --------------------------------------------------------------------------- force
-
-
-def n_samples(scene: Scene, sensor: SensorSpec) -> int:
-    """Samples of a sensor's trace: ``round(duration_s · fs_Hz)``."""
-    return round(scene.duration_s * sensor.fs_Hz)
-
-
-def _stress_Pa(scene: Scene, res: Any, sensor: SensorSpec) -> np.ndarray:
-    n = n_samples(scene, sensor)
-    b = scene.bundle
-    t = np.arange(n) / sensor.fs_Hz
-    u = scene.start_displacement_m + t * scene.load.displacement_rate_m_per_s
-    return stress_scale_Pa(scene) * np.asarray(res.stress(u / b.displacement_per_strain_m))
-
-
-def _force_volts(scene: Scene, stress: np.ndarray, sensor: SensorSpec,
-                 rng: np.random.Generator) -> np.ndarray:
-    volts = stress * scene.plane.area_m2 / sensor.calibration_N_per_V
-    if sensor.noise_rms_V > 0:
-        volts = volts + sensor.noise_rms_V * rng.standard_normal(volts.size)
-    return volts
 
 
 # --------------------------------------------------------------------------- AE
@@ -523,138 +394,6 @@ def band_noise(n: int, *, sensor: SensorSpec, fs: float, order: int,
     imp[0] = 1.0
     gain = math.sqrt(float(np.sum(sosfilt(sos, imp) ** 2)))
     return sosfilt(sos, white) * (sensor.noise_rms_V / gain)
-
-
-# --------------------------------------------------------------------------- truth
-
-
-def _clean_hits(waves: list[np.ndarray], *, fs: float, threshold_V: float,
-                hdt_s: float) -> dict[str, np.ndarray]:
-    """Features of each clean waveform's first hit (NaN where it never crosses).
-
-    The waveforms are laid end to end with zero gaps longer than the hit definition
-    time, and the project's threshold detector and feature code run once over them.
-    """
-    from aeproc import features, hits
-
-    m = len(waves)
-    out = {k: np.full(m, np.nan) for k in ("signal_strength_Vs", "energy_V2s", "duration_s")}
-    out["trigger"] = np.full(m, -1, dtype=np.int64)
-    gap = round(hdt_s * fs) + 2
-    lengths = np.array([w.size for w in waves], dtype=np.int64)
-    offsets = np.concatenate([[0], np.cumsum(lengths + gap)])
-    cat = np.zeros(int(offsets[-1]) + gap)
-    for o, w in zip(offsets[:-1], waves, strict=True):
-        cat[o:o + w.size] = w
-    win = hits.threshold_hits(cat, fs=fs, threshold_V=threshold_V, hdt_s=hdt_s,
-                              chunk_samples=None)
-    if win.trigger.size == 0:
-        return out
-    seg = np.searchsorted(offsets, win.trigger, side="right") - 1
-    first = np.flatnonzero(np.r_[True, seg[1:] != seg[:-1]])
-    feats = features.hit_features(cat, win, fs=fs, threshold_V=threshold_V)
-    idx = seg[first]
-    for k in ("signal_strength_Vs", "energy_V2s", "duration_s"):
-        out[k][idx] = feats[k].to_numpy()[first]
-    out["trigger"][idx] = win.trigger[first] - offsets[idx]
-    return out
-
-
-def _isolated(onset: np.ndarray, span: np.ndarray, guard: int) -> np.ndarray:
-    """No other *active* event (span > 0) overlaps ``[onset − guard, onset + span + guard)``.
-
-    ``span`` is how long an event's clean waveform stays above the noise level; events
-    whose waveform never reaches it (span 0) disturb nobody, but are themselves isolated
-    only if no active event overlaps them.
-    """
-    start = onset - guard
-    end = onset + np.maximum(span, 1) + guard
-    active = np.flatnonzero(span > 0)
-    iso = np.ones(onset.size, dtype=bool)
-    if active.size == 0:
-        return iso
-    order = active[np.argsort(start[active], kind="stable")]
-    a_start, a_end = start[order], end[order]
-    # active events: compare with their sorted neighbours
-    prev_end = np.maximum.accumulate(np.r_[-np.inf, a_end[:-1]])
-    next_start = np.r_[a_start[1:], np.inf]
-    iso[order] = (prev_end <= a_start) & (next_start >= a_end)
-    # inactive events: any active interval starting before our end and ending after our start
-    quiet = np.flatnonzero(span <= 0)
-    if quiet.size:
-        k = np.searchsorted(a_start, end[quiet], side="left")
-        run_max = np.maximum.accumulate(a_end)
-        latest = np.where(k > 0, run_max[np.maximum(k - 1, 0)], -np.inf)
-        iso[quiet] = latest <= start[quiet]
-    return iso
-
-
-def _truth_rows(scene: Scene, src: pd.DataFrame, sensor: SensorSpec, waves: list[np.ndarray],
-                onset: np.ndarray, received: np.ndarray, g: np.ndarray,
-                view: np.ndarray) -> pd.DataFrame:
-    from aeproc import timing
-
-    fs = sensor.fs_Hz
-    peak = np.array([np.max(np.abs(w)) if w.size else 0.0 for w in waves])
-    clean = _clean_hits(waves, fs=fs, threshold_V=sensor.threshold_V, hdt_s=sensor.hdt_s)
-    level = sensor.noise_rms_V if sensor.noise_rms_V > 0 else sensor.threshold_V
-    span = np.array([_last_above(w, level) + 1 for w in waves], dtype=np.int64)
-    iso = _isolated(onset, span, guard=round(sensor.hdt_s * fs) + 1)
-    snr = peak / sensor.noise_rms_V if sensor.noise_rms_V > 0 else np.full(peak.size, np.inf)
-    trigger = np.where(clean["trigger"] >= 0, onset + clean["trigger"], -1)
-    trace_id = f"{NETWORK}.{STATION}..{sensor.name}"
-    return pd.DataFrame({
-        "trace_id": trace_id,
-        "role": sensor.role,
-        "sensor": sensor.name,
-        "event_id": src["event_id"].to_numpy(),
-        "onset_sample": onset,
-        "onset_ns": timing.onset_ns_from(scene.start_ns, onset, fs=fs),
-        "onset_s": onset / fs,
-        "displacement_m": scene.start_displacement_m
-        + onset / fs * scene.load.displacement_rate_m_per_s,
-        "trigger_sample": trigger.astype(np.int64),
-        "source_energy": src["source_energy"].to_numpy(float),
-        "received_energy": received,
-        "spreading_factor": g,
-        "in_view": view,
-        "fiber_class": src["fiber_class"].to_numpy(str),
-        "structure": src["structure"].to_numpy(str),
-        "excitation": src["excitation"].to_numpy(str),
-        "variant": src["variant"].to_numpy(np.int64),
-        "amplitude_V": peak,
-        "snr": snr,
-        "signal_strength_Vs": clean["signal_strength_Vs"],
-        "energy_V2s": clean["energy_V2s"],
-        "duration_s": clean["duration_s"],
-        "isolated": iso,
-        "precursor": src["precursor"].to_numpy(bool),
-        "x_m": src["x_m"].to_numpy(float),
-        "y_m": src["y_m"].to_numpy(float),
-    })
-
-
-def _last_above(w: np.ndarray, level: float) -> int:
-    idx = np.flatnonzero(np.abs(w) >= level)
-    return int(idx[-1]) if idx.size else -1
-
-
-def _truth_frame(scene: Scene, parts: list[pd.DataFrame]) -> pd.DataFrame:
-    if parts:
-        df = pd.concat(parts, ignore_index=True)
-        df = df.sort_values(["onset_ns", "trace_id"], kind="stable").reset_index(drop=True)
-    else:
-        df = pd.DataFrame({c: [] for c in TRUTH_COLUMNS if c != "hit_id"})
-    df.insert(3, "hit_id", np.arange(len(df), dtype=np.int64))
-    df.attrs.update({
-        "kind": "aeproc synthetic truth",
-        "scene": scene.name,
-        "seed": scene.seed,
-        "aeproc_version": __version__,
-        "source_energy_unit": "bundle energy E t²/2 (E = 1, thresholds in units of lam)",
-        "reference_energy": scene.reference_energy,
-    })
-    return df
 
 
 # --------------------------------------------------------------------------- stream
