@@ -2,8 +2,8 @@
 
 A threshold trigger fires when the wave has already grown to the threshold: for a
 wave that rises out of the noise over tens of samples it is late by that rise. The
-AIC picker (Maeda 1985, *J. Seismol. Soc. Japan* 38, 365–379; as used for AE by
-Kurz et al. 2005, *Constr. Build. Mater.* 19, 1193) finds instead the sample that
+AIC picker (Maeda 1985, *Zisin (J. Seismol. Soc. Japan)* 38, 365–379; for AE:
+Kurz et al. 2005, *Ultrasonics* 43, 538–546) finds instead the sample that
 best splits a window into two stationary parts, noise and signal, directly on the
 waveform:
 
