@@ -19,10 +19,10 @@ from typing import Any, ClassVar, Literal
 
 import numpy as np
 
+from aeproc.io._common import ROLES
 from models import _checks
 
 Role = Literal["force", "lf", "hf"]
-ROLES: tuple[str, ...] = ("force", "lf", "hf")
 STRUCTURES: tuple[str, ...] = ("tetrahedron", "force_chain")
 EXCITATIONS: tuple[str, ...] = ("collision", "friction")
 CLASSES: tuple[str, ...] = ("strong", "weak")
@@ -44,10 +44,7 @@ def _nonneg(key: str, v: Any) -> float:
     return _checks.positive(key, _num(key, v), allow_zero=True)
 
 
-def _num(key: str, v: Any) -> float:
-    if isinstance(v, bool) or not isinstance(v, int | float):
-        raise ValueError(f"{key} must be a number, got {v!r}")
-    return float(v)
+_num = _checks.number
 
 
 def _int(minimum: int) -> Callable[[str, Any], int]:
@@ -57,12 +54,6 @@ def _int(minimum: int) -> Callable[[str, Any], int]:
         return _checks.positive_int(key, v, minimum=minimum)
 
     return conv
-
-
-def _seed(key: str, v: Any) -> int:
-    if isinstance(v, bool) or not isinstance(v, int) or v < 0:
-        raise ValueError(f"{key} must be an integer ≥ 0, got {v!r}")
-    return v
 
 
 def _range(lo: float, hi: float, closed: str = "both") -> Callable[[str, Any], float]:

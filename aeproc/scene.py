@@ -133,12 +133,12 @@ from aeproc._scene_fields import (
     StructureSpec,
     SynthesisSpec,
     _choice,
+    _int,
     _name,
     _names,
     _nonneg,
     _parse,
     _pos,
-    _seed,
     _sensor,
     _table,
     _time,
@@ -193,7 +193,7 @@ class Plan:
 
 _SCENE_FIELDS = {
     "name": (_name, _REQUIRED),
-    "seed": (_seed, 0),
+    "seed": (_int(0), 0),
     "duration_s": (_pos, _REQUIRED),
     "start_time": (_time, "2014-06-26T00:00:00Z"),
     "start_displacement_m": (_nonneg, 0.0),

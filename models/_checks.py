@@ -12,6 +12,17 @@ from typing import Any
 import numpy as np
 
 
+def number(name: str, value: Any) -> float:
+    """Return ``value`` as a float, or raise if it is not an int or float.
+
+    Stricter than :func:`positive` (which converts anything ``float`` takes): for values
+    read from files (TOML), where ``"3"`` or ``true`` is a mistake to report, not convert.
+    """
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ValueError(f"{name} must be a number, got {value!r}")
+    return float(value)
+
+
 def positive(name: str, value: Any, *, allow_zero: bool = False) -> float:
     """Return ``value`` as a float, or raise if it is not finite and > 0 (or ≥ 0).
 

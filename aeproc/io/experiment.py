@@ -53,6 +53,7 @@ import numpy as np
 from aeproc._util import atomic_path, get_logger
 from aeproc.errors import AeprocError
 from aeproc.io._common import ROLES, add_processing, aeproc_meta
+from models import _checks
 
 if TYPE_CHECKING:  # pragma: no cover
     from obspy import Stream, Trace
@@ -70,12 +71,14 @@ _ROLE_KEYS = {"calibration_N_per_V": ("force",), "sensitivity_V_per_m_per_s2": (
 
 def _number(where: str, key: str, value: Any, *, positive: bool = True,
             allow_zero: bool = False) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise AeprocError(f"{where}: {key} must be a number, got {value!r}")
-    v = float(value)
-    if not np.isfinite(v) or (positive and (v < 0 if allow_zero else v <= 0)):
-        bound = "≥ 0" if allow_zero else "> 0"
-        raise AeprocError(f"{where}: {key} must be finite and {bound}, got {value!r}")
+    try:
+        v = _checks.number(key, value)
+        if positive:
+            return _checks.positive(key, value, allow_zero=allow_zero)
+    except ValueError as exc:
+        raise AeprocError(f"{where}: {exc}") from None
+    if not np.isfinite(v):
+        raise AeprocError(f"{where}: {key} must be finite, got {value!r}")
     return v
 
 

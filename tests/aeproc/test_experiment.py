@@ -156,6 +156,8 @@ BAD = [
      r"calibration_N_per_V = 5.0 applies to role\(s\) force, not 'hf'"),
     (HEAD, CHANNELS.replace("calibration_N_per_V = 200.0", 'calibration_N_per_V = "200"'),
      r"calibration_N_per_V must be a number, got '200'"),
+    (HEAD, CHANNELS.replace("preamp_gain_dB = 34", "preamp_gain_dB = inf"),
+     r"#2: .*preamp_gain_dB must be finite, got inf"),
     (HEAD, "", r"needs at least one \[\[channels\]\] entry"),
     (HEAD, CHANNELS.replace('file = "force.npy"', 'file = "nope.npy"'),
      r"#1: file = 'nope.npy': no such file"),

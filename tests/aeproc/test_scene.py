@@ -92,6 +92,8 @@ def test_bundle_moments_match_weibull_closed_forms():
     ({"sensors": {"PZT": {"calibration_N_per_V": 1.0}}}, r"applies to force sensors only"),
     ({"scene": {"channels": ["MIC"]}}, r"scene\.channels entry 'MIC' names no sensor"),
     ({"scene": {"duration_s": 0}}, r"scene\.duration_s must be finite and > 0, got 0"),
+    ({"scene": {"seed": -1}}, r"scene\.seed must be an integer ≥ 0, got -1"),
+    ({"material": {"E_Pa": "63e9"}}, r"material\.E_Pa must be a number, got '63e9'"),
     ({"scene": {"start_time": "yesterday"}}, r"scene\.start_time must be an ISO-8601"),
     ({"scene": {"source": "list"}}, r"source = 'list' needs an \[events\] table"),
     ({"excitation": {"collision_fraction": 1.5}}, r"collision_fraction must lie in \[0\.0, 1\.0\]"),
