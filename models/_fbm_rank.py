@@ -65,7 +65,10 @@ def prefix_dominance(
     if not strict:
         kind = 1 - kind
     order = np.lexsort((kind, value))
-    tau = np.concatenate([point_order, query_order]).astype(np.int64)[order]
+    # Only the relative order matters: ranks 0..n-1 keep the number of levels at log2(n).
+    rank = np.empty(n, dtype=np.int64)
+    rank[np.argsort(np.concatenate([point_order, query_order]))] = np.arange(n)
+    tau = rank[order]
     w = np.concatenate([point_weight.astype(np.int64), np.zeros(n_q, np.int64)])[order]
     qi = np.concatenate([np.full(n_p, -1, np.int64), np.arange(n_q, dtype=np.int64)])[order]
     idx = np.arange(n, dtype=np.int64)
@@ -110,13 +113,22 @@ def _counts_at(z: float, x0: np.ndarray, x_in: np.ndarray, x_out: np.ndarray,
     return counts
 
 
-def _largest(x0_sorted_part: np.ndarray, n: int, r: int) -> float:
-    """The ``r``-th largest of ``n`` values (``+inf`` for r < 1, ``-inf`` for r > n)."""
-    if r < 1:
-        return np.inf
-    if r > n:
-        return -np.inf
-    return float(x0_sorted_part[n - r])
+def _window(x0: np.ndarray, c: int, rho: int) -> tuple[float, float]:
+    """The ``(c − rho)``-th and ``(c + rho)``-th largest of ``x0`` (±inf beyond the ends).
+
+    One partition of ``x0`` at the lower rank, then one of the (smaller) part above it:
+    single-rank partitions are much faster in numpy than one with two ranks.
+    """
+    n = x0.size
+    r_hi, r_lo = c - rho, c + rho
+    if r_lo > n:
+        top, z_lo = x0, -np.inf
+    else:
+        part = np.partition(x0, n - r_lo)
+        top, z_lo = part[n - r_lo:], float(part[n - r_lo])
+    if r_hi < 1:
+        return np.inf, z_lo
+    return float(np.partition(top, top.size - r_hi)[top.size - r_hi]), z_lo
 
 
 def _drift_radius(x0: np.ndarray, x_in: np.ndarray, x_out: np.ndarray, *, c: int,
@@ -129,9 +141,17 @@ def _drift_radius(x0: np.ndarray, x_in: np.ndarray, x_out: np.ndarray, *, c: int
 
 
 def _last_values(fiber: np.ndarray, value: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Fibers and the value of their last event (events in time order)."""
-    u, idx = np.unique(fiber[::-1], return_index=True)
-    return u, value[::-1][idx]
+    """Fibers and the value of their last event (events in time order).
+
+    One sort of ``fiber · n + j`` (fiber-major, then time), not a stable argsort.
+    """
+    n = fiber.size
+    key = np.sort(fiber.astype(np.int64) * n + np.arange(n))
+    f, j = np.divmod(key, n)
+    last = np.empty(n, dtype=bool)
+    last[-1:] = True
+    np.not_equal(f[1:], f[:-1], out=last[:-1])
+    return f[last], value[j[last]]
 
 
 def classify_chunk(
@@ -203,26 +223,24 @@ def classify(
     strong = np.zeros(k_ev, dtype=bool)
     if k_ev == 0:
         return strong, 16 if rho is None else rho
-    n = x0.size
     # Radius (in ranks of X0) of the window around the c-th largest: start from the drift of
     # the count over the chunk, then widen until no query is left undecided outside it.
     if rho is None:
         rho = _drift_radius(x0, x_in, x_out, c=c, strict=strict)
     rho = max(int(rho), 1)
     while True:
-        kth = [r for r in (n - c + rho, n - c - rho) if 0 <= r < n]
-        part = np.partition(x0, kth) if kth else x0
-        z_hi, z_lo = _largest(part, n, c - rho), _largest(part, n, c + rho)
+        z_hi, z_lo = _window(x0, c, rho)
         a_hi = _counts_at(z_hi, x0, x_in, x_out, strict)
         a_lo = _counts_at(z_lo, x0, x_in, x_out, strict)
         above, below = query >= z_hi, query <= z_lo
-        sure_strong = above & (a_hi < c)
-        sure_weak = below & (a_lo >= c)
-        if not np.any((above & ~sure_strong) | (below & ~sure_weak)):
+        # Queries above z_hi are strong (and below z_lo weak) for certain while fewer (at
+        # least) c values beat z_hi (z_lo); the cheap max/min test settles nearly every chunk.
+        if (a_hi.max() < c or not np.any(above & (a_hi >= c))) and \
+                (a_lo.min() >= c or not np.any(below & (a_lo < c))):
             break
         rho *= 4
-    strong[sure_strong] = True
-    hint = int(max(np.ptp(a_hi), np.ptp(a_lo))) + 16
+    strong[above] = True
+    hint = int(max(a_hi.max() - a_hi.min(), a_lo.max() - a_lo.min())) + 16
     amb = np.flatnonzero(~(above | below))
     if amb.size == 0:
         return strong, hint
