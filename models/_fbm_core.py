@@ -33,10 +33,16 @@ def lattice_side(N: int) -> int:
 
 
 def _mix(z: np.ndarray) -> np.ndarray:
-    """SplitMix64 finaliser (uint64 arithmetic wraps modulo 2⁶⁴)."""
-    z = (z ^ (z >> _S30)) * _M1
-    z = (z ^ (z >> _S27)) * _M2
-    return z ^ (z >> _S31)
+    """SplitMix64 finaliser, in place on ``z`` (uint64 arithmetic wraps modulo 2⁶⁴)."""
+    t = np.right_shift(z, _S30)
+    z ^= t
+    z *= _M1
+    np.right_shift(z, _S27, out=t)
+    z ^= t
+    z *= _M2
+    np.right_shift(z, _S31, out=t)
+    z ^= t
+    return z
 
 
 class _Thresholds:
@@ -52,6 +58,7 @@ class _Thresholds:
             key = np.uint64(rng.integers(0, 2**63, dtype=np.int64))
             # First stage of the hash, one word per fiber (8 bytes/fiber, computed once).
             self.fiber_key = _mix(key + (np.arange(N, dtype=np.uint64) + np.uint64(1)) * _GOLDEN)
+            self.power = 1.0 / m
         elif callable(thresholds):
             self.func = thresholds
         else:
@@ -76,9 +83,22 @@ class _Thresholds:
                 raise ValueError(f"thresholds callable returned shape {t.shape}, "
                                  f"expected {fiber.shape}")
         else:
-            h = _mix(self.fiber_key[fiber] + (k.astype(np.uint64) + np.uint64(1)) * _GOLDEN)
-            u = ((h >> _S11).astype(np.float64) + 0.5) * 2.0**-53  # in (0, 1)
-            return self.lam * (-np.log(u)) ** (1.0 / self.m)
+            # key_i + (k + 1)·golden, mixed; the top 53 bits → u in (0, 1); λ (−ln u)^(1/m).
+            # All in place on two buffers (the draw is a large share of a chunk's work).
+            h = k.astype(np.uint64)
+            h += np.uint64(1)
+            h *= _GOLDEN
+            h += self.fiber_key[fiber]
+            h = _mix(h)
+            h >>= _S11
+            u = h.astype(np.float64)
+            u += 0.5
+            u *= 2.0**-53
+            np.log(u, out=u)
+            np.negative(u, out=u)
+            u **= self.power  # numpy's scalar fast paths (sqrt for m = 2) as in u ** (1/m)
+            u *= self.lam
+            return u
         if t.size and not (np.all(np.isfinite(t)) and t.min() > 0):
             bad = int(np.flatnonzero(~(np.isfinite(t) & (t > 0)))[0])
             raise ValueError(f"thresholds must be finite and > 0, got {float(t[bad])!r} for fiber "
@@ -228,16 +248,26 @@ def _edges(edges: Any) -> np.ndarray:
     return e
 
 
+def _bin_index(strain: np.ndarray, edges: np.ndarray) -> tuple[slice, np.ndarray]:
+    """Events ``strain[sl]`` inside the edges and their bins (``edges[i] ≤ ε < edges[i+1]``,
+    last bin closed), for time-ordered (sorted) strains: one binary search per edge."""
+    pos = np.searchsorted(strain, edges, side="left")
+    pos[-1] = np.searchsorted(strain, edges[-1], side="right")
+    return slice(pos[0], pos[-1]), np.repeat(np.arange(edges.size - 1), np.diff(pos))
+
+
 def _binned(strain: np.ndarray, energy: np.ndarray, edges: np.ndarray) -> np.ndarray:
-    i = np.searchsorted(edges, strain, side="right") - 1
-    i[strain == edges[-1]] = edges.size - 2
-    ok = (i >= 0) & (i < edges.size - 1)
-    return np.bincount(i[ok], weights=energy[ok], minlength=edges.size - 1)
+    """Energy per strain bin of time-ordered events (sums in event order)."""
+    sl, i = _bin_index(strain, edges)
+    return np.bincount(i, weights=energy[sl], minlength=edges.size - 1)
 
 
 def _stress_from(strain, t, grid, *, N, E, base_sum=0.0):
-    csum = np.concatenate([[0.0], np.cumsum(t)]) + base_sum
-    return E * (N * grid - csum[np.searchsorted(strain, grid, side="right")])
+    """Eq. 9 on ``grid`` from time-ordered events (``base_sum``: Σ t of earlier events)."""
+    j = np.searchsorted(strain, grid, side="right")
+    csum, after = np.zeros(grid.shape), j > 0
+    csum[after] = np.cumsum(t)[j[after] - 1]
+    return E * (N * grid - (csum + base_sum))
 
 
 def _result_from_events(p: _Params, events: np.ndarray, reset: np.ndarray,

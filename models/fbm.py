@@ -66,7 +66,7 @@ from models._fbm_core import (
     FBMResult,
     FiberClass,
     Rule,
-    _binned,
+    _bin_index,
     _edges,
     _Params,
     _params,
@@ -151,17 +151,47 @@ class _Bundle:
             n = sum(x[0].size for x in parts)
             if n:
                 s, fib, t, new = (np.concatenate(x) for x in zip(*parts, strict=True))
-                order = np.argsort(s)
-                ss = s[order]
-                if np.any(ss[1:] == ss[:-1]):  # equal strains: fiber, then its own order
-                    rr = np.repeat(np.arange(rnd), [x[0].size for x in parts])
-                    order = np.lexsort((rr, fib, s))
-                    ss = s[order]
-                s, fib, t, new = ss, fib[order], t[order], new[order]
+                order = _time_order(s, fib, [x[0].size for x in parts])
+                s, fib, t, new = s[order], fib[order], t[order], new[order]
                 yield _Chunk(s, fib, t, self._classify(thr0, t, new, fib))
             # Aim the next chunk at the target number of events.
             width *= min(max(self.target / max(n, 1), 0.25), 2.0)
             eps = hi
+
+
+def _time_order(s: np.ndarray, fib: np.ndarray, round_sizes: list[int]) -> np.ndarray:
+    """Permutation putting a chunk's events in time order: by strain, equal strains by fiber,
+    then by the fiber's own order (its round, events of round r being ``round_sizes[r]``
+    consecutive entries).
+
+    One sort of uint64 keys instead of an argsort (several times faster in numpy): the
+    strain's bit pattern (monotone for positive floats) less the chunk's smallest, cut to
+    the high bits, with the event index in the low bits. Runs of equal high bits (equal
+    strains, or strains closer than the cut) are re-ordered exactly by a lexsort.
+    """
+    n = s.size
+    b = max((n - 1).bit_length(), 1)
+    bits = s.view(np.uint64)  # strains are > 0
+    lo = bits.min()
+    shift = max(int(bits.max() - lo).bit_length() - (64 - b), 0)
+    key = bits - lo
+    key >>= np.uint64(shift)
+    key <<= np.uint64(b)
+    key |= np.arange(n, dtype=np.uint64)
+    key.sort()
+    low = np.uint64((1 << b) - 1)
+    same = (key[1:] ^ key[:-1]) <= low  # neighbours with equal high bits
+    key &= low
+    order = key.view(np.int64)
+    if np.any(same):
+        run = np.zeros(n, dtype=bool)
+        run[:-1] = same
+        run[1:] |= same
+        pos = np.flatnonzero(run)
+        sub = order[pos]
+        rnd = np.searchsorted(np.cumsum(round_sizes), sub, side="right")
+        order[pos] = sub[np.lexsort((rnd, fib[sub], s[sub]))]
+    return order
 
 
 def iter_events(
@@ -252,11 +282,15 @@ def simulate(
         if grid is not None:
             sel = (grid >= eps_prev) & (grid < s[-1])
             stress_g[sel] = _stress_from(s, t, grid[sel], N=p.N, E=p.E, base_sum=sum_t)
-        if bins is not None:
-            bins[0] += _binned(s, energy, edges)
-            bins[1] += _binned(s[strong], energy[strong], edges)
+        if bins is not None:  # strong: weak events add 0.0, which leaves each sum unchanged
+            sl, i = _bin_index(s, edges)
+            bins[0] += np.bincount(i, weights=energy[sl], minlength=bins.shape[1])
+            bins[1] += np.bincount(i, weights=np.where(strong[sl], energy[sl], 0.0),
+                                   minlength=bins.shape[1])
         sum_t += float(t.sum())
-        work_t += float(np.dot(t, p.eps_max - s))
+        # Not np.dot: OpenBLAS threads it, which on a busy machine costs milliseconds per
+        # call and makes the last bits depend on the thread count; numpy's pairwise sum does not.
+        work_t += float((t * (p.eps_max - s)).sum())
         released += float(energy.sum())
         n_ev += s.size
         n_strong += int(np.count_nonzero(strong))
