@@ -244,3 +244,115 @@ def test_zero_modes_in_time_and_frequency():
         frf(sr, [0.0, 1e3], input_dof=(2, "x"), output_dof=(2, "x"), method="direct")
     with pytest.raises(ValueError, match="never rings down"):
         respond(sr, np.ones(50), fs=fs, input_dof=(2, "x"), output_dof=(2, "x"), method="fft")
+
+
+
+def _van_loan(om, c, h):
+    """Reference (Φ, u, v) from scipy's expm of the 4×4 augmented generator (y, f, ḟ)."""
+    from scipy.linalg import expm
+
+    G = np.zeros((4, 4))
+    G[0, 1], G[1, 0], G[1, 1], G[1, 2], G[2, 3] = 1.0, -(om**2), -c, 1.0, 1.0
+    E = expm(G * h)
+    return np.column_stack([E[:2, :2], E[:2, 2] - E[:2, 3] / h, E[:2, 3] / h])
+
+
+def _stacked(Phi, u, v):
+    return np.concatenate([Phi, u[..., None], v[..., None]], axis=-1)  # [Φ | u | v]
+
+
+def _colwise(got, ref):
+    """Largest error of each column of [Φ | u | v] relative to that column's size."""
+    return np.max(np.max(np.abs(got - ref), axis=0) / np.max(np.abs(ref), axis=0))
+
+
+# ωh from zero modes to aliased ones; ζ from undamped through (near-)critical to heavy.
+# This reaches all three closed forms: the series (ρh ≤ 2: ωh ≤ 1.9 unless ζ is large),
+# the overdamped eigen-expansion (ζ ≥ 1.5 at ωh ≥ 2.1; ζ = 30 at ωh ≥ 0.22) and cos/sin
+# with the equation-of-motion step response (ζ ≤ 1 + 1e-9 at ωh ≥ 2.1; ζ = 1 ± 1e-9
+# only differ from ζ = 1 in the last digits of ω_d² = ω² − σ²).
+@pytest.mark.parametrize("wh", [0.0, 1e-3, 0.22, 1.9, 2.1, 3.1, 6.0])
+@pytest.mark.parametrize("zeta", [0.0, 1e-6, 0.02, 0.5, 1 - 1e-9, 1.0, 1 + 1e-9, 1.5, 30.0])
+def test_propagator_equals_expm(wh, zeta):
+    from models._modal_time import propagator
+
+    # dimensionless (h = 1): Φ, u, v depend on ωh and ch only
+    got = _stacked(*propagator([wh], [2 * zeta * wh], 1.0))[0]
+    ref = _van_loan(wh, 2 * zeta * wh, 1.0)
+    # 1e-12 per column: expm's own error here is ≤ 1e-13 (measured against 40-digit
+    # mpmath, which the closed forms match to 1e-14; expm drifts to 1e-12 by ωh ~ 12)
+    assert _colwise(got, ref) <= 1e-12
+
+
+@pytest.mark.parametrize("ch", [1e-3, 0.5, 2.5, 40.0])
+def test_propagator_zero_mode_with_damping(ch):
+    # ω = 0 with c > 0 (a zero mode under Rayleigh α): eigenvalues 0 and −c
+    from models._modal_time import propagator
+
+    got = _stacked(*propagator([0.0], [ch], 1.0))[0]
+    ref = _van_loan(0.0, ch, 1.0)
+    assert _colwise(got, ref) <= 1e-12  # 1e-12: as above
+
+
+def test_propagator_physical_units():
+    # the chain's modes at 2 MHz and a ζ = 1 ± 1e-9 pair, compared in the scaled state
+    # (q, h q̇) and force h² f where the reference is O(1) (expm of the raw G h is not:
+    # its entries span h = 5e-7 to ω²h ~ 1e5)
+    from models._modal_time import propagator
+
+    m = ZIG.modes()
+    h = 5e-7
+    om = np.concatenate([m.omega_rad_s, [3e6, 3e6]])
+    c = np.concatenate([m.damping_per_s, 2 * 3e6 * np.array([1 - 1e-9, 1 + 1e-9])])
+    Phi, u, v = propagator(om, c, h)
+    D, Dinv = np.diag([1.0, h]), np.diag([1.0, 1 / h])
+    for r in range(om.size):
+        got = np.column_stack([D @ Phi[r] @ Dinv, D @ u[r] / h**2, D @ v[r] / h**2])
+        ref = _van_loan(om[r] * h, c[r] * h, 1.0)
+        assert _colwise(got, ref) <= 1e-12  # as above
+
+
+@pytest.mark.parametrize("damping", [ModalDamping(1e-6), ModalDamping(1.0), ModalDamping(3.0),
+                                     RayleighDamping(alpha_per_s=3e5, beta_s=1e-6)])
+@pytest.mark.parametrize("quantity", ["displacement", "velocity", "acceleration"])
+def test_recursion_equals_state_stepping(damping, quantity, rng):
+    # an independent evaluation: expm propagators and explicit state steps for every mode
+    # y_{k+1} = Φ y_k + u f_k + v f_{k+1}, against the IIR filters of the output
+    s = ZIG.with_damping(damping)
+    fs, n = 2e6, 300
+    x = rng.standard_normal(n)
+    m = s.modes()
+    g = m.shapes[s.dof(*OUT)] * m.shapes[s.dof(*IN)]
+    y = np.zeros((m.omega_rad_s.size, 2))
+    ref = np.zeros(n)
+    E = [_van_loan(w, c, 1 / fs) for w, c in zip(m.omega_rad_s, m.damping_per_s, strict=True)]
+    row = {"displacement": [1.0, 0.0], "velocity": [0.0, 1.0]}.get(quantity)
+    row = -np.column_stack([m.omega_rad_s**2, m.damping_per_s]) if row is None else row
+    feed = g.sum() if quantity == "acceleration" else 0.0  # q̈ = −ω²q − cq̇ + f
+    for k in range(n):
+        ref[k] = g @ np.sum(row * y, axis=1) + feed * x[k]
+        if k + 1 < n:
+            y = np.array([e[:, :2] @ yr + e[:, 2] * x[k] + e[:, 3] * x[k + 1]
+                          for e, yr in zip(E, y, strict=True)])
+    got = respond(s, x, fs=fs, input_dof=IN, output_dof=OUT, quantity=quantity)
+    # 1e-10: round-off of the two recursions (the IIR form amplifies it by ~1/(ζωh))
+    assert np.max(np.abs(got - ref)) <= 1e-10 * np.max(np.abs(ref))
+
+
+def test_impulse_response_equals_state_stepping():
+    # the free recursion (also the half-sine's ring-down) for ζ = 1 and ζ = 3 modes
+    for zeta in (1.0, 3.0):
+        s = ZIG.with_damping(ModalDamping(zeta))
+        m = s.modes()
+        g = m.shapes[s.dof(*OUT)] * m.shapes[s.dof(*IN)]
+        h, n = 5e-7, 200
+        Phi = [_van_loan(w, c, h)[:, :2] for w, c in zip(m.omega_rad_s, m.damping_per_s,
+                                                         strict=True)]
+        y = np.array([[0.0, 1.0]] * len(Phi))
+        ref = np.empty(n)
+        for k in range(n):
+            ref[k] = g @ y[:, 1]
+            y = np.array([P @ yr for P, yr in zip(Phi, y, strict=True)])
+        got = impulse_response(s, fs=1 / h, n_samples=n, input_dof=IN, output_dof=OUT,
+                               quantity="velocity")
+        assert np.max(np.abs(got - ref)) <= 1e-10 * np.max(np.abs(ref))  # round-off
