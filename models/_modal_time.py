@@ -79,19 +79,20 @@ def _series(w: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, ...]:
     With ``t_k = Â^k b / k!``: ``Σ t_k = e^Â b = (ĝ, ĝ')``, ``Σ t_k/(k+1) = ∫₀¹ e^{Âs} b ds
     = (G₁, ĝ)`` and ``Σ t_k/((k+1)(k+2)) = (G₂, G₁)``.
     """
-    t = np.stack([np.zeros_like(w), np.ones_like(w)])
-    terms = [t]
-    w2 = w * w
+    T = np.empty((80, 2, w.size))  # T[k] = t_k
+    T[0, 0], T[0, 1] = 0.0, 1.0
+    mw2 = -(w * w)
     for k in range(1, 80):
-        t = np.stack([t[1], -w2 * t[0] - d * t[1]]) / k
-        terms.append(t)
-        if np.abs(t).max() < _SERIES_TOL:
+        T[k, 0] = T[k - 1, 1]
+        T[k, 1] = mw2 * T[k - 1, 0] - d * T[k - 1, 1]
+        T[k] /= k
+        if k % 4 == 0 and np.abs(T[k]).max() < _SERIES_TOL:
             break
-    k = np.arange(len(terms), dtype=float)
-    T = np.stack(terms)
+    T = T[: k + 1]
+    k = np.arange(k + 1, dtype=float)[:, None, None]
     S0 = T.sum(axis=0)
-    S1 = np.tensordot(1.0 / (k + 1), T, axes=1)
-    S2 = np.tensordot(1.0 / ((k + 1) * (k + 2)), T, axes=1)
+    S1 = np.sum(T / (k + 1), axis=0)  # elementwise: no BLAS call
+    S2 = np.sum(T / ((k + 1) * (k + 2)), axis=0)
     return S0[0], S0[1], S1[0], S2[0]
 
 
