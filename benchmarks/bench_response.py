@@ -11,6 +11,10 @@ Tables:
    pulse, and scipy's ``solve_ivp`` (DOP853 and RK45) on the full equations of motion.
 3. All modes of a long straight chain: dense ``eigh`` versus the banded solver, error
    against the analytic spring–mass chain.
+4. ``respond`` per call (sampled force, piecewise-linear recursion) at 2 MHz: the closed-form
+   2×2 propagator with one IIR filter per mode on the output, versus the previous
+   implementation (scipy's batched ``expm`` of the 4×4 Van Loan matrix, two filters per
+   mode with ``lfiltic`` start-up, kept here as the baseline), measured in the same run.
 
 Usage::
 
@@ -21,6 +25,7 @@ from __future__ import annotations
 
 import math
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -29,9 +34,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from benchmarks._common import peak_mb as _peak_mb
 from benchmarks._common import timed as _timed
+from models import _modal_time as _mt
 from models.contact import GLASS, collision
 from models.excitation import half_sine, half_sine_peak
-from models.response import frf, half_sine_response, respond
+from models.response import _modal_terms, frf, half_sine_response, respond
 from models.structures import force_chain, paper_force_chain, paper_tetrahedron
 
 
@@ -145,6 +151,82 @@ def table_modes(quick: bool) -> str:
     return "\n".join(rows)
 
 
+def _previous_piecewise_linear(om, c, g, x, h):
+    """The pre-closed-form displacement recursion (baseline): Van Loan expm, 2 filters/mode."""
+    from scipy.linalg import expm
+    from scipy.signal import lfilter, lfiltic
+
+    keep = _mt.live_modes(g)
+    om, c, g = om[keep], c[keep], g[keep]
+    n = x.size
+    G = np.zeros((om.size, 4, 4))
+    G[:, 0, 1], G[:, 1, 0], G[:, 1, 1], G[:, 1, 2], G[:, 2, 3] = 1.0, -(om**2), -c, 1.0, 1.0
+    E = expm(G * h)
+    Phi, P, Q = E[:, :2, :2], E[:, :2, 2], E[:, :2, 3]
+    u, v = P - Q / h, Q / h
+    states = np.empty((om.size, 2, n))
+    for r in range(om.size):
+        y0, y1 = np.zeros(2), u[r] * x[0] + v[r] * x[1]
+        tr = Phi[r, 0, 0] + Phi[r, 1, 1]
+        a = np.array([1.0, -tr, np.linalg.det(Phi[r])])
+        D = Phi[r] - tr * np.eye(2)
+        b = np.array([v[r], u[r] + D @ v[r], D @ u[r]])
+        states[r, :, :2] = np.column_stack([y0, y1])
+        for comp in range(2):
+            zi = lfiltic(b[:, comp], a, y=[y1[comp], y0[comp]], x=[x[1], x[0]])
+            states[r, comp, 2:] = lfilter(b[:, comp], a, x[2:], zi=zi)[0]
+    return g @ states[:, 0, :]
+
+
+def _best_median(fn, repeat: int) -> tuple[float, float, object]:
+    """(best, median) wall time in s over ``repeat`` calls, and the last result."""
+    times, out = [], None
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        out = fn()
+        times.append(time.perf_counter() - t0)
+    return min(times), float(np.median(times)), out
+
+
+def table_respond(quick: bool) -> str:
+    rng = np.random.default_rng(0)
+    fs = 2e6
+    rows = ["Sampled force (white, N(0, 1)), displacement, all modes, 2 MHz; best and median "
+            "of the calls (the median shows scipy expm's OpenBLAS-thread jitter on a busy "
+            "machine); difference relative to the baseline's peak; propagator: the per-call "
+            "set-up alone (median).", "",
+            "| structure | samples | previous best / median (ms) | closed-form best / median "
+            "(ms) | speed-up best / median | propagator expm → closed (ms) | max rel. "
+            "difference | peak MB |",
+            "|---|---:|---:|---:|---:|---:|---:|---:|"]
+    repeat = 5 if quick else 21
+    cases = [("tetrahedron", paper_tetrahedron(45e3), (3, "x"), (3, "x")),
+             ("chain (8)", paper_force_chain(45e3), (3, "x"), (5, "z"))]
+    for name, s, i, o in cases:
+        om, c, g, _, _ = _modal_terms(s, i, o, None)
+        live = _mt.live_modes(g)
+        G = np.zeros((live.size, 4, 4))
+        G[:, 0, 1], G[:, 1, 0], G[:, 1, 1] = 1.0, -(om[live] ** 2), -c[live]
+        G[:, 1, 2], G[:, 2, 3] = 1.0, 1.0
+        t_pe = _best_median(lambda G=G: _mt._expm(G / fs), 10 * repeat)[1]
+        t_pc = _best_median(lambda om=om, c=c, live=live: _mt.propagator(
+            om[live], c[live], 1 / fs), 10 * repeat)[1]
+        for n in (10_000, 100_000):
+            x = rng.standard_normal(n)
+            b_old, m_old, ref = _best_median(lambda om=om, c=c, g=g, x=x:
+                                             _previous_piecewise_linear(om, c, g, x, 1 / fs),
+                                             repeat)
+
+            def run(s=s, x=x, i=i, o=o):
+                return respond(s, x, fs=fs, input_dof=i, output_dof=o)
+            b_new, m_new, y = _best_median(run, repeat)
+            rows.append(f"| {name} | {n} | {1e3 * b_old:.2f} / {1e3 * m_old:.2f} | "
+                        f"{1e3 * b_new:.2f} / {1e3 * m_new:.2f} | {b_old / b_new:.1f}× / "
+                        f"{m_old / m_new:.1f}× | {1e3 * t_pe:.3f} → {1e3 * t_pc:.3f} | "
+                        f"{_rel(y, ref):.1e} | {_peak_mb(run):.1f} |")
+    return "\n".join(rows)
+
+
 def main(quick: bool = False) -> str:
     """Run the response benchmarks and return the markdown section."""
     text = "\n\n".join([
@@ -155,6 +237,8 @@ def main(quick: bool = False) -> str:
         table_half_sine(quick),
         "### Modes of a long chain: dense versus banded",
         table_modes(quick),
+        "### respond per call: closed-form propagator versus the previous expm recursion",
+        table_respond(quick),
         "Recommendation: method='modal' with all modes (default) for FRFs: exact for "
         "proportional damping and 15–50× faster than the direct solve here; with n_modes "
         "truncation add residual=True for frequencies below the dropped modes. For the "
@@ -162,7 +246,10 @@ def main(quick: bool = False) -> str:
         "FFT with the analytic spectrum matches it to 1e-10 at similar cost; sampling the "
         "pulse costs 1e-3 (2 MHz) to 1e-5 (20 MHz); solve_ivp is 20–30× slower for the same "
         "or worse accuracy. modes() switches to the banded solver from 600 DOFs (35× faster "
-        "than dense eigh for 1000 particles, same accuracy).",
+        "than dense eigh for 1000 particles, same accuracy). respond's closed-form 2×2 "
+        "propagator and one IIR filter per mode make a call 1.1–3× faster than the "
+        "previous expm recursion on a quiet machine at equal results (≤ 1e-11), and "
+        "steadier under load, where expm's OpenBLAS threads stall for milliseconds.",
     ])
     print(text)
     return text
