@@ -113,7 +113,7 @@ def _trig(w: np.ndarray, d: np.ndarray, sig: np.ndarray,
           kappa: np.ndarray) -> tuple[np.ndarray, ...]:
     """Under-/near-critically damped at ρh > 2: Φ̂ by cos/sin (cosh/sinh), G from the ODE."""
     s = np.sqrt(np.abs(kappa))
-    with np.errstate(invalid="ignore", divide="ignore"):
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):  # unused branch
         C = np.where(kappa < 0, np.cos(s), np.cosh(s))
         S = np.where(s == 0, 1.0, np.where(kappa < 0, np.sin(s), np.sinh(s)) / s)
     e = np.exp(-sig)
