@@ -107,7 +107,14 @@ def table_vallen(quick: bool) -> str:
 
 def main(quick: bool = False) -> str:
     """Run the benchmark; return (and print) the markdown tables."""
-    text = "\n\n".join([table_formats(quick), table_vallen(quick)])
+    text = "\n\n".join([
+        table_formats(quick),
+        table_vallen(quick),
+        "Recommendation: store long MHz records in aeproc's HDF5 layout (uncompressed for"
+        " speed, gzip for size): it is the only format here that keeps sample-exact start"
+        " times at 2–5 MHz, and it reads faster than MiniSEED; write MiniSEED only at"
+        " 500 kHz or 1 MHz with whole-µs starts (aeproc.io.mseed refuses the rest).",
+    ])
     print(text)
     return text
 

@@ -123,6 +123,10 @@ def main(quick: bool = False) -> str:
         "### null stack against n_null\n" + table_null(quick),
         "### trace stacks against the grid step (1 h at 1620 Hz, 200 jumps)\n"
         + table_trace(quick),
+        "Recommendation: n_boot = 1000 (default) puts the band's width within a few per cent"
+        " of its converged value; n_null = 1000 (default) resolves permutation p-values down to"
+        " 1e-3. For long trace stacks coarsen the grid (`step`) before cutting n_null: the"
+        " null loop's cost scales with grid points × n_null.",
     ])
     print(text)
     return text
