@@ -102,25 +102,41 @@ def _beats(x: np.ndarray, z: float, strict: bool) -> np.ndarray:
     return x > z if strict else x >= z
 
 
+def _count0(z: float, x0: np.ndarray, strict: bool) -> int:
+    """Values of ``x0`` beating ``z`` (finite values: none beat +inf, all beat −inf)."""
+    if np.isinf(z):
+        return 0 if z > 0 else x0.size
+    return int(np.count_nonzero(_beats(x0, z, strict)))
+
+
 def _counts_at(z: float, x0: np.ndarray, x_in: np.ndarray, x_out: np.ndarray,
                strict: bool) -> np.ndarray:
     """Count of current values beating the fixed value ``z`` at every event (before it)."""
-    step = _beats(x_in, z, strict).astype(np.int64) - _beats(x_out, z, strict)
-    counts = np.empty(step.size, dtype=np.int64)
-    counts[0] = np.count_nonzero(_beats(x0, z, strict))
-    np.cumsum(step[:-1], out=counts[1:])
-    counts[1:] += counts[0]
-    return counts
+    counts = np.empty(x_in.size, dtype=np.int64)
+    counts[0] = _count0(z, x0, strict)
+    if np.isinf(z):  # no value crosses ±inf
+        counts[1:] = counts[0]
+        return counts
+    # int8 steps, widened on assignment, then one in-place cumsum (2.5x the int64 version).
+    counts[1:] = (_beats(x_in[:-1], z, strict).view(np.int8)
+                  - _beats(x_out[:-1], z, strict).view(np.int8))
+    return np.cumsum(counts, out=counts)
 
 
-def _window(x0: np.ndarray, c: int, rho: int) -> tuple[float, float]:
-    """The ``(c − rho)``-th and ``(c + rho)``-th largest of ``x0`` (±inf beyond the ends).
+def _radius(rho: int | tuple[int, int]) -> tuple[int, int]:
+    """Window radius as ``(up, down)`` ranks (an int is both), each ≥ 1."""
+    up, down = rho if isinstance(rho, tuple) else (rho, rho)
+    return max(int(up), 1), max(int(down), 1)
+
+
+def _window(x0: np.ndarray, c: int, up: int, down: int) -> tuple[float, float]:
+    """The ``(c − up)``-th and ``(c + down)``-th largest of ``x0`` (±inf beyond the ends).
 
     One partition of ``x0`` at the lower rank, then one of the (smaller) part above it:
     single-rank partitions are much faster in numpy than one with two ranks.
     """
     n = x0.size
-    r_hi, r_lo = c - rho, c + rho
+    r_hi, r_lo = c - up, c + down
     if r_lo > n:
         top, z_lo = x0, -np.inf
     else:
@@ -132,12 +148,12 @@ def _window(x0: np.ndarray, c: int, rho: int) -> tuple[float, float]:
 
 
 def _drift_radius(x0: np.ndarray, x_in: np.ndarray, x_out: np.ndarray, *, c: int,
-                  strict: bool) -> int:
-    """Largest excursion over the chunk of the count at the chunk-start ``c``-th largest."""
+                  strict: bool) -> tuple[int, int]:
+    """Largest rise and fall over the chunk of the count at the chunk-start ``c``-th largest."""
     n = x0.size
     z0 = float(np.partition(x0, n - c)[n - c])
     drift = _counts_at(z0, x0, x_in, x_out, strict)
-    return int(np.abs(drift - drift[0]).max()) + 16
+    return int(drift.max() - drift[0]) + 16, int(drift[0] - drift.min()) + 16
 
 
 def _last_values(fiber: np.ndarray, value: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -163,8 +179,8 @@ def classify_chunk(
     *,
     c: int,
     strict: bool,
-    rho: int | None = None,
-) -> tuple[np.ndarray, int]:
+    rho: int | tuple[int, int] | None = None,
+) -> tuple[np.ndarray, tuple[int, int]]:
     """:func:`classify`, halving the chunk in time while the window would be wide.
 
     The window must span the drift of the boundary over the chunk, so when the bundle is
@@ -177,16 +193,17 @@ def classify_chunk(
     n, k = x0.size, query.size
     if rho is None and k >= MIN_SPLIT:
         rho = _drift_radius(x0, x_in, x_out, c=c, strict=strict)
-    if rho is not None and k >= MIN_SPLIT and 2 * k * rho > n * n / 32:
+    if rho is not None and k >= MIN_SPLIT and k * sum(_radius(rho)) > n * n / 32:
         h = k // 2
+        up, down = _radius(rho)
         s1, r1 = classify_chunk(x0, query[:h], x_in[:h], x_out[:h], fiber[:h], c=c,
-                                strict=strict, rho=rho // 2)
+                                strict=strict, rho=(up // 2, down // 2))
         xm = x0.copy()
         f_last, v_last = _last_values(fiber[:h], x_in[:h])
         xm[f_last] = v_last
         s2, r2 = classify_chunk(xm, query[h:], x_in[h:], x_out[h:], fiber[h:], c=c,
                                 strict=strict, rho=r1)
-        return np.concatenate([s1, s2]), 2 * r2
+        return np.concatenate([s1, s2]), (2 * r2[0], 2 * r2[1])
     return classify(x0, query, x_in, x_out, c=c, strict=strict, rho=rho)
 
 
@@ -198,8 +215,8 @@ def classify(
     *,
     c: int,
     strict: bool,
-    rho: int | None = None,
-) -> tuple[np.ndarray, int]:
+    rho: int | tuple[int, int] | None = None,
+) -> tuple[np.ndarray, tuple[int, int]]:
     """Return ``count_k < c`` for every event ``k`` of a chunk, and a window radius hint.
 
     Parameters
@@ -214,33 +231,49 @@ def classify(
         Strong when fewer than ``c`` current values beat the query, 1 ≤ c ≤ N.
     strict : bool
         ``⋗`` is ``>`` (True) or ``≥`` (False).
-    rho : int, optional
-        Initial window radius in ranks of ``x0`` (only speed depends on it); by default the
-        drift of the count at the ``c``-th largest value over the chunk. The returned hint
-        is the drift seen at the window's edges, for the next chunk.
+    rho : int or (int, int), optional
+        Initial window radius in ranks of ``x0`` above and below the ``c``-th largest (one
+        int: both; only speed depends on it); by default the rise and fall of the count at
+        the ``c``-th largest value over the chunk. The returned hint is the rise and fall
+        seen at the window's edges, for the next chunk.
     """
     k_ev = query.size
     strong = np.zeros(k_ev, dtype=bool)
     if k_ev == 0:
-        return strong, 16 if rho is None else rho
+        return strong, _radius(16 if rho is None else rho)
     # Radius (in ranks of X0) of the window around the c-th largest: start from the drift of
-    # the count over the chunk, then widen until no query is left undecided outside it.
-    if rho is None:
-        rho = _drift_radius(x0, x_in, x_out, c=c, strict=strict)
-    rho = max(int(rho), 1)
+    # the count over the chunk (the boundary mostly rises or falls, so the two sides differ),
+    # then widen the side that left a query undecided outside the window by its shortfall.
+    up, down = _radius(_drift_radius(x0, x_in, x_out, c=c, strict=strict) if rho is None
+                       else rho)
     while True:
-        z_hi, z_lo = _window(x0, c, rho)
+        z_hi, z_lo = _window(x0, c, up, down)
         a_hi = _counts_at(z_hi, x0, x_in, x_out, strict)
-        a_lo = _counts_at(z_lo, x0, x_in, x_out, strict)
         above, below = query >= z_hi, query <= z_lo
         # Queries above z_hi are strong (and below z_lo weak) for certain while fewer (at
         # least) c values beat z_hi (z_lo); the cheap max/min test settles nearly every chunk.
-        if (a_hi.max() < c or not np.any(above & (a_hi >= c))) and \
-                (a_lo.min() >= c or not np.any(below & (a_lo < c))):
+        # At z_lo a bound often does without the counts: they never fall below the start
+        # count less the removals beating z_lo (small c, the range rule).
+        lo0 = _count0(z_lo, x0, strict)
+        lo_fall = 0 if np.isinf(z_lo) else int(np.count_nonzero(_beats(x_out, z_lo, strict)))
+        if lo0 - lo_fall >= c:
+            lo_min, lo_rise = lo0 - lo_fall, 0
+        else:
+            a_lo = _counts_at(z_lo, x0, x_in, x_out, strict)
+            lo_min, lo_rise, lo_fall = int(a_lo.min()), int(a_lo.max()) - lo0, lo0 - int(a_lo.min())
+        hi_max = int(a_hi.max())
+        bad_hi = hi_max >= c and bool(np.any(above & (a_hi >= c)))
+        bad_lo = lo_min < c and bool(np.any(below & (a_lo < c)))
+        if not (bad_hi or bad_lo):
             break
-        rho *= 4
+        # Grows by ≥ 1.5x, so the window reaches ±inf (nothing left outside) at the latest.
+        if bad_hi:
+            up += max(hi_max - c + 1, up // 2) + 16
+        if bad_lo:
+            down += max(c - lo_min, down // 2) + 16
     strong[above] = True
-    hint = int(max(a_hi.max() - a_hi.min(), a_lo.max() - a_lo.min())) + 16
+    hint = (max(hi_max - int(a_hi[0]), lo_rise) + 16,
+            max(int(a_hi[0]) - int(a_hi.min()), lo_fall) + 16)
     amb = np.flatnonzero(~(above | below))
     if amb.size == 0:
         return strong, hint
