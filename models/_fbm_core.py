@@ -248,25 +248,35 @@ def _edges(edges: Any) -> np.ndarray:
     return e
 
 
-def _bin_index(strain: np.ndarray, edges: np.ndarray) -> tuple[slice, np.ndarray]:
-    """Events ``strain[sl]`` inside the edges and their bins (``edges[i] ≤ ε < edges[i+1]``,
-    last bin closed), for time-ordered (sorted) strains: one binary search per edge."""
+def _segment_sums(x: np.ndarray, pos: np.ndarray) -> np.ndarray:
+    """``x[pos[i]:pos[i+1]].sum()`` for each i (``pos`` non-decreasing), pairwise-summed."""
+    out = np.zeros(pos.size - 1)
+    full = pos[1:] > pos[:-1]
+    if np.any(full):  # reduceat needs non-empty segments: their ends are the next starts
+        out[full] = np.add.reduceat(x[:pos[-1]], pos[:-1][full])
+    return out
+
+
+def _bin_edges(strain: np.ndarray, edges: np.ndarray) -> np.ndarray:
+    """Event index bounds of the bins (``edges[i] ≤ ε < edges[i+1]``, last bin closed) for
+    time-ordered (sorted) strains: one binary search per edge."""
     pos = np.searchsorted(strain, edges, side="left")
     pos[-1] = np.searchsorted(strain, edges[-1], side="right")
-    return slice(pos[0], pos[-1]), np.repeat(np.arange(edges.size - 1), np.diff(pos))
+    return pos
 
 
 def _binned(strain: np.ndarray, energy: np.ndarray, edges: np.ndarray) -> np.ndarray:
-    """Energy per strain bin of time-ordered events (sums in event order)."""
-    sl, i = _bin_index(strain, edges)
-    return np.bincount(i, weights=energy[sl], minlength=edges.size - 1)
+    """Energy per strain bin of time-ordered events."""
+    return _segment_sums(energy, _bin_edges(strain, edges))
 
 
 def _stress_from(strain, t, grid, *, N, E, base_sum=0.0):
-    """Eq. 9 on ``grid`` from time-ordered events (``base_sum``: Σ t of earlier events)."""
+    """Eq. 9 on ``grid`` from time-ordered events (``base_sum``: Σ t of earlier events):
+    Σ t up to each grid point from segment sums, not a cumulative sum of all events."""
     j = np.searchsorted(strain, grid, side="right")
-    csum, after = np.zeros(grid.shape), j > 0
-    csum[after] = np.cumsum(t)[j[after] - 1]
+    order = np.argsort(j, kind="stable")  # the grid need not be sorted
+    csum = np.empty(grid.shape)
+    csum[order] = np.cumsum(_segment_sums(t, np.concatenate([[0], j[order]])))
     return E * (N * grid - (csum + base_sum))
 
 

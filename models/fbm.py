@@ -66,10 +66,11 @@ from models._fbm_core import (
     FBMResult,
     FiberClass,
     Rule,
-    _bin_index,
+    _bin_edges,
     _edges,
     _Params,
     _params,
+    _segment_sums,
     _stress_from,
     _table,
     _Thresholds,
@@ -282,11 +283,10 @@ def simulate(
         if grid is not None:
             sel = (grid >= eps_prev) & (grid < s[-1])
             stress_g[sel] = _stress_from(s, t, grid[sel], N=p.N, E=p.E, base_sum=sum_t)
-        if bins is not None:  # strong: weak events add 0.0, which leaves each sum unchanged
-            sl, i = _bin_index(s, edges)
-            bins[0] += np.bincount(i, weights=energy[sl], minlength=bins.shape[1])
-            bins[1] += np.bincount(i, weights=np.where(strong[sl], energy[sl], 0.0),
-                                   minlength=bins.shape[1])
+        if bins is not None:
+            pos = _bin_edges(s, edges)
+            bins[0] += _segment_sums(energy, pos)
+            bins[1] += _segment_sums(energy * strong, pos)
         sum_t += float(t.sum())
         # Not np.dot: OpenBLAS threads it, which on a busy machine costs milliseconds per
         # call and makes the last bits depend on the thread count; numpy's pairwise sum does not.
