@@ -33,16 +33,10 @@ def lattice_side(N: int) -> int:
 
 
 def _mix(z: np.ndarray) -> np.ndarray:
-    """SplitMix64 finaliser, in place on ``z`` (uint64 arithmetic wraps modulo 2⁶⁴)."""
-    t = np.right_shift(z, _S30)
-    z ^= t
-    z *= _M1
-    np.right_shift(z, _S27, out=t)
-    z ^= t
-    z *= _M2
-    np.right_shift(z, _S31, out=t)
-    z ^= t
-    return z
+    """SplitMix64 finaliser (uint64 arithmetic wraps modulo 2⁶⁴)."""
+    z = (z ^ (z >> _S30)) * _M1
+    z = (z ^ (z >> _S27)) * _M2
+    return z ^ (z >> _S31)
 
 
 class _Thresholds:
@@ -58,7 +52,6 @@ class _Thresholds:
             key = np.uint64(rng.integers(0, 2**63, dtype=np.int64))
             # First stage of the hash, one word per fiber (8 bytes/fiber, computed once).
             self.fiber_key = _mix(key + (np.arange(N, dtype=np.uint64) + np.uint64(1)) * _GOLDEN)
-            self.power = 1.0 / m
         elif callable(thresholds):
             self.func = thresholds
         else:
@@ -83,22 +76,9 @@ class _Thresholds:
                 raise ValueError(f"thresholds callable returned shape {t.shape}, "
                                  f"expected {fiber.shape}")
         else:
-            # key_i + (k + 1)·golden, mixed; the top 53 bits → u in (0, 1); λ (−ln u)^(1/m).
-            # All in place on two buffers (the draw is a large share of a chunk's work).
-            h = k.astype(np.uint64)
-            h += np.uint64(1)
-            h *= _GOLDEN
-            h += self.fiber_key[fiber]
-            h = _mix(h)
-            h >>= _S11
-            u = h.astype(np.float64)
-            u += 0.5
-            u *= 2.0**-53
-            np.log(u, out=u)
-            np.negative(u, out=u)
-            u **= self.power  # numpy's scalar fast paths (sqrt for m = 2) as in u ** (1/m)
-            u *= self.lam
-            return u
+            h = _mix(self.fiber_key[fiber] + (k.astype(np.uint64) + np.uint64(1)) * _GOLDEN)
+            u = ((h >> _S11).astype(np.float64) + 0.5) * 2.0**-53  # in (0, 1)
+            return self.lam * (-np.log(u)) ** (1.0 / self.m)
         if t.size and not (np.all(np.isfinite(t)) and t.min() > 0):
             bad = int(np.flatnonzero(~(np.isfinite(t) & (t > 0)))[0])
             raise ValueError(f"thresholds must be finite and > 0, got {float(t[bad])!r} for fiber "

@@ -27,6 +27,8 @@ strong when ``count_k < c``.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
 __all__ = ["MIN_SPLIT", "classify", "classify_chunk", "prefix_dominance"]
@@ -57,6 +59,11 @@ def prefix_dominance(
     out = np.zeros(n_q, dtype=np.int64)
     if n_p == 0 or n_q == 0:
         return out
+    if n_p * n_q <= 1 << 16:  # few: all pairs at once beat ~20 numpy calls per level
+        beats = (point_value > query_value[:, None]) if strict else \
+            (point_value >= query_value[:, None])
+        before = point_order < query_order[:, None]
+        return (np.where(beats & before, point_weight, 0)).sum(axis=1).astype(np.int64)
     n = n_p + n_q
     value = np.concatenate([point_value, query_value])
     # Ties: a point equal to the query sorts before it for ">", after it for "≥", so that
@@ -102,18 +109,20 @@ def _beats(x: np.ndarray, z: float, strict: bool) -> np.ndarray:
     return x > z if strict else x >= z
 
 
-def _count0(z: float, x0: np.ndarray, strict: bool) -> int:
-    """Values of ``x0`` beating ``z`` (finite values: none beat +inf, all beat −inf)."""
+def _count0(z: float, pool: np.ndarray, n_above: int, strict: bool) -> int:
+    """Values beating ``z`` among ``n_above`` known ones plus ``pool`` (finite values:
+    none beat +inf; −inf is only asked of the whole set, ``n_above = 0``)."""
     if np.isinf(z):
-        return 0 if z > 0 else x0.size
-    return int(np.count_nonzero(_beats(x0, z, strict)))
+        return 0 if z > 0 else n_above + pool.size
+    return n_above + int(np.count_nonzero(_beats(pool, z, strict)))
 
 
-def _counts_at(z: float, x0: np.ndarray, x_in: np.ndarray, x_out: np.ndarray,
+def _counts_at(z: float, pool: np.ndarray, n_above: int, x_in: np.ndarray, x_out: np.ndarray,
                strict: bool) -> np.ndarray:
-    """Count of current values beating the fixed value ``z`` at every event (before it)."""
+    """Count of current values beating the fixed value ``z`` at every event (before it); at
+    the chunk start it is ``n_above`` plus the count in ``pool`` (see :func:`_window`)."""
     counts = np.empty(x_in.size, dtype=np.int64)
-    counts[0] = _count0(z, x0, strict)
+    counts[0] = _count0(z, pool, n_above, strict)
     if np.isinf(z):  # no value crosses ±inf
         counts[1:] = counts[0]
         return counts
@@ -123,36 +132,83 @@ def _counts_at(z: float, x0: np.ndarray, x_in: np.ndarray, x_out: np.ndarray,
     return np.cumsum(counts, out=counts)
 
 
-def _radius(rho: int | tuple[int, int]) -> tuple[int, int]:
-    """Window radius as ``(up, down)`` ranks (an int is both), each ≥ 1."""
-    up, down = rho if isinstance(rho, tuple) else (rho, rho)
-    return max(int(up), 1), max(int(down), 1)
+class Hint(NamedTuple):
+    """Where to look next chunk: window radius ``(up, down)`` in ranks around the ``c``-th
+    largest, and a band ``(floor, ceil]`` of values believed to hold the next window."""
+
+    up: int
+    down: int
+    floor: float = -np.inf
+    ceil: float = np.inf
 
 
-def _window(x0: np.ndarray, c: int, up: int, down: int) -> tuple[float, float]:
+def _hint(rho: int | tuple | None) -> Hint:
+    """``rho`` as a :class:`Hint` (an int is both radii), radii ≥ 1."""
+    h = Hint(*rho) if isinstance(rho, tuple) else Hint(rho, rho)
+    return h._replace(up=max(int(h.up), 1), down=max(int(h.down), 1))
+
+
+def _largest(x: np.ndarray, r: int) -> float:
+    """The ``r``-th largest of ``x`` (1 ≤ r ≤ x.size); one single-rank partition (numpy's
+    are much faster than one partition at several ranks)."""
+    return float(np.partition(x, x.size - r)[x.size - r])
+
+
+def _band(x0: np.ndarray, floor: float, ceil: float) -> tuple[np.ndarray, int]:
+    """Values of ``x0`` in ``(floor, ceil]`` and the number above ``ceil``."""
+    if ceil < np.inf:
+        return x0[(x0 > floor) & (x0 <= ceil)], int(np.count_nonzero(x0 > ceil))
+    return x0[x0 > floor], 0
+
+
+def _window(x0: np.ndarray, c: int, up: int, down: int, floor: float,
+            ceil: float) -> tuple[float, float, np.ndarray, int, float, float]:
     """The ``(c − up)``-th and ``(c + down)``-th largest of ``x0`` (±inf beyond the ends).
 
-    One partition of ``x0`` at the lower rank, then one of the (smaller) part above it:
-    single-rank partitions are much faster in numpy than one with two ranks.
+    Also returns ``pool, n_above``: the values of ``x0`` in a band ``(floor, ceil]`` that
+    holds both, and the count above it, so that the count beating any ``z`` between them
+    is ``n_above`` plus a count in the (small) pool. The band of the previous chunk is
+    reused while it still holds the window (two passes over ``x0``, no partition);
+    otherwise it is rebuilt at ranks ``c ± (3 radius + 64)``; with ties too many for that,
+    the pool is all of ``x0``. The band used is returned for the next chunk.
     """
     n = x0.size
     r_hi, r_lo = c - up, c + down
-    if r_lo > n:
-        top, z_lo = x0, -np.inf
-    else:
-        part = np.partition(x0, n - r_lo)
-        top, z_lo = part[n - r_lo:], float(part[n - r_lo])
-    if r_hi < 1:
-        return np.inf, z_lo
-    return float(np.partition(top, top.size - r_hi)[top.size - r_hi]), z_lo
+    if r_lo > n:  # z_lo = −inf: everything is in the window
+        return (np.inf if r_hi < 1 else _largest(x0, r_hi)), -np.inf, x0, 0, -np.inf, np.inf
+
+    def fits(pool: np.ndarray, n_above: int) -> bool:
+        # Both ranks fall inside the pool; with z_hi = +inf nothing may lie above it.
+        below_hi = n_above < r_hi if r_hi >= 1 else n_above == 0
+        return below_hi and n_above + pool.size >= r_lo
+
+    pool, n_above = (_band(x0, floor, ceil) if floor > -np.inf or ceil < np.inf
+                     else (x0, 0))
+    r_f, r_c = c + 3 * down + 64, c - 3 * up - 64  # ranks of a new band's edges
+    if pool is x0 or not fits(pool, n_above) or pool.size > 4 * (r_f - r_c):
+        # Rebuild (or narrow: a wide band costs a slow compress per chunk), from the old
+        # band when it holds both new edges, else from all of x0.
+        src, off = ((pool, n_above) if pool is not x0 and fits(pool, n_above)
+                    and n_above < max(r_c, 1) and n_above + pool.size > r_f else (x0, 0))
+        if r_f - off <= src.size:
+            part = np.partition(src, src.size - (r_f - off))
+            floor, top = float(part[src.size - (r_f - off)]), part[src.size - (r_f - off):]
+        else:
+            floor, top = -np.inf, src
+        ceil = _largest(top, r_c - off) if r_c >= 1 else np.inf
+        pool, n_above = _band(x0, floor, ceil)
+        if not fits(pool, n_above):  # ties at the band's edges
+            pool, n_above, floor, ceil = x0, 0, -np.inf, np.inf
+    part = np.partition(pool, pool.size - (r_lo - n_above))
+    z_lo, top = float(part[pool.size - (r_lo - n_above)]), part[pool.size - (r_lo - n_above):]
+    z_hi = np.inf if r_hi < 1 else _largest(top, r_hi - n_above)
+    return z_hi, z_lo, pool, n_above, floor, ceil
 
 
 def _drift_radius(x0: np.ndarray, x_in: np.ndarray, x_out: np.ndarray, *, c: int,
                   strict: bool) -> tuple[int, int]:
     """Largest rise and fall over the chunk of the count at the chunk-start ``c``-th largest."""
-    n = x0.size
-    z0 = float(np.partition(x0, n - c)[n - c])
-    drift = _counts_at(z0, x0, x_in, x_out, strict)
+    drift = _counts_at(_largest(x0, c), x0, 0, x_in, x_out, strict)
     return int(drift.max() - drift[0]) + 16, int(drift[0] - drift.min()) + 16
 
 
@@ -179,8 +235,8 @@ def classify_chunk(
     *,
     c: int,
     strict: bool,
-    rho: int | tuple[int, int] | None = None,
-) -> tuple[np.ndarray, tuple[int, int]]:
+    rho: int | tuple | None = None,
+) -> tuple[np.ndarray, Hint]:
     """:func:`classify`, halving the chunk in time while the window would be wide.
 
     The window must span the drift of the boundary over the chunk, so when the bundle is
@@ -193,17 +249,17 @@ def classify_chunk(
     n, k = x0.size, query.size
     if rho is None and k >= MIN_SPLIT:
         rho = _drift_radius(x0, x_in, x_out, c=c, strict=strict)
-    if rho is not None and k >= MIN_SPLIT and k * sum(_radius(rho)) > n * n / 32:
+    if rho is not None and k >= MIN_SPLIT and k * sum(_hint(rho)[:2]) > n * n / 32:
         h = k // 2
-        up, down = _radius(rho)
+        hint = _hint(rho)
         s1, r1 = classify_chunk(x0, query[:h], x_in[:h], x_out[:h], fiber[:h], c=c,
-                                strict=strict, rho=(up // 2, down // 2))
+                                strict=strict, rho=Hint(hint.up // 2, hint.down // 2, hint.floor))
         xm = x0.copy()
         f_last, v_last = _last_values(fiber[:h], x_in[:h])
         xm[f_last] = v_last
         s2, r2 = classify_chunk(xm, query[h:], x_in[h:], x_out[h:], fiber[h:], c=c,
                                 strict=strict, rho=r1)
-        return np.concatenate([s1, s2]), (2 * r2[0], 2 * r2[1])
+        return np.concatenate([s1, s2]), r2._replace(up=2 * r2.up, down=2 * r2.down)
     return classify(x0, query, x_in, x_out, c=c, strict=strict, rho=rho)
 
 
@@ -215,8 +271,8 @@ def classify(
     *,
     c: int,
     strict: bool,
-    rho: int | tuple[int, int] | None = None,
-) -> tuple[np.ndarray, tuple[int, int]]:
+    rho: int | tuple | None = None,
+) -> tuple[np.ndarray, Hint]:
     """Return ``count_k < c`` for every event ``k`` of a chunk, and a window radius hint.
 
     Parameters
@@ -231,35 +287,35 @@ def classify(
         Strong when fewer than ``c`` current values beat the query, 1 ≤ c ≤ N.
     strict : bool
         ``⋗`` is ``>`` (True) or ``≥`` (False).
-    rho : int or (int, int), optional
+    rho : int or (int, int) or Hint, optional
         Initial window radius in ranks of ``x0`` above and below the ``c``-th largest (one
-        int: both; only speed depends on it); by default the rise and fall of the count at
-        the ``c``-th largest value over the chunk. The returned hint is the rise and fall
-        seen at the window's edges, for the next chunk.
+        int: both), and optionally a floor value below the window (:class:`Hint`); only
+        speed depends on it. By default the rise and fall of the count at the ``c``-th
+        largest value over the chunk. The returned hint is the rise and fall seen at the
+        window's edges and a floor, for the next chunk.
     """
     k_ev = query.size
-    strong = np.zeros(k_ev, dtype=bool)
     if k_ev == 0:
-        return strong, _radius(16 if rho is None else rho)
+        return np.zeros(0, dtype=bool), _hint(16 if rho is None else rho)
     # Radius (in ranks of X0) of the window around the c-th largest: start from the drift of
     # the count over the chunk (the boundary mostly rises or falls, so the two sides differ),
     # then widen the side that left a query undecided outside the window by its shortfall.
-    up, down = _radius(_drift_radius(x0, x_in, x_out, c=c, strict=strict) if rho is None
-                       else rho)
+    up, down, floor, ceil = _hint(_drift_radius(x0, x_in, x_out, c=c, strict=strict)
+                                  if rho is None else rho)
     while True:
-        z_hi, z_lo = _window(x0, c, up, down)
-        a_hi = _counts_at(z_hi, x0, x_in, x_out, strict)
+        z_hi, z_lo, pool, n_above, floor, ceil = _window(x0, c, up, down, floor, ceil)
+        a_hi = _counts_at(z_hi, pool, n_above, x_in, x_out, strict)
         above, below = query >= z_hi, query <= z_lo
         # Queries above z_hi are strong (and below z_lo weak) for certain while fewer (at
         # least) c values beat z_hi (z_lo); the cheap max/min test settles nearly every chunk.
         # At z_lo a bound often does without the counts: they never fall below the start
         # count less the removals beating z_lo (small c, the range rule).
-        lo0 = _count0(z_lo, x0, strict)
+        lo0 = _count0(z_lo, pool, n_above, strict)
         lo_fall = 0 if np.isinf(z_lo) else int(np.count_nonzero(_beats(x_out, z_lo, strict)))
         if lo0 - lo_fall >= c:
             lo_min, lo_rise = lo0 - lo_fall, 0
         else:
-            a_lo = _counts_at(z_lo, x0, x_in, x_out, strict)
+            a_lo = _counts_at(z_lo, pool, n_above, x_in, x_out, strict)
             lo_min, lo_rise, lo_fall = int(a_lo.min()), int(a_lo.max()) - lo0, lo0 - int(a_lo.min())
         hi_max = int(a_hi.max())
         bad_hi = hi_max >= c and bool(np.any(above & (a_hi >= c)))
@@ -271,9 +327,10 @@ def classify(
             up += max(hi_max - c + 1, up // 2) + 16
         if bad_lo:
             down += max(c - lo_min, down // 2) + 16
-    strong[above] = True
-    hint = (max(hi_max - int(a_hi[0]), lo_rise) + 16,
-            max(int(a_hi[0]) - int(a_hi.min()), lo_fall) + 16)
+    strong = above.copy()
+    # Twice the drift seen: a second pass to widen costs more than a wider window.
+    hint = Hint(2 * max(hi_max - int(a_hi[0]), lo_rise) + 16,
+                2 * max(int(a_hi[0]) - int(a_hi.min()), lo_fall) + 16, floor, ceil)
     amb = np.flatnonzero(~(above | below))
     if amb.size == 0:
         return strong, hint
@@ -283,7 +340,7 @@ def classify(
 
     # Exact: count_k = (count beating z_hi) + (window values beating y_k), which holds for
     # z_lo < y_k < z_hi because a value beats y_k and not z_hi only inside the window.
-    win0 = np.sort(x0[in_window(x0)])
+    win0 = np.sort(pool[in_window(pool)])
     y = query[amb]
     side = "right" if strict else "left"
     count = a_hi[amb] + (win0.size - np.searchsorted(win0, y, side=side))

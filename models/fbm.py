@@ -115,7 +115,7 @@ class _Bundle:
         self.thr = draws(np.arange(p.N, dtype=np.int64), self.k)
         # At most ~64 failures of one fiber per chunk keeps the per-chunk rounds few.
         self.target = int(min(chunk_events, 64 * p.N))
-        self.rho: tuple[int, int] | None = None  # classification window (up, down) radius
+        self.rho: tuple | None = None  # classification window hint (_fbm_rank.Hint)
 
     def _classify(self, thr0, t, new, fib) -> np.ndarray:
         p = self.p

@@ -99,6 +99,13 @@ def test_classify_matches_brute_force(data):
         cur[fib[j]] = new[j]
     got, _ = classify(x0, q, new, q, c=c, strict=strict)
     np.testing.assert_array_equal(got, expect)
+    # A stale hint from another chunk (any radii, any band of values): only speed may change.
+    lo, width = data.draw(st.integers(-1, 6)), data.draw(st.integers(0, 7))
+    edge = data.draw(st.sampled_from([0.0, 0.5]))  # band edges on tied values, or between
+    hint = _fbm_rank.Hint(data.draw(st.integers(1, n)), data.draw(st.integers(1, n)),
+                          lo - edge, np.inf if width == 7 else lo + width + edge)
+    got, _ = classify(x0, q, new, q, c=c, strict=strict, rho=hint)
+    np.testing.assert_array_equal(got, expect)
     # The same through the time-halving wrapper, forced to split down to 2-event pieces.
     old_min = _fbm_rank.MIN_SPLIT
     _fbm_rank.MIN_SPLIT = 2
@@ -109,8 +116,8 @@ def test_classify_matches_brute_force(data):
     np.testing.assert_array_equal(got, expect)
 
 
-def test_prefix_dominance_brute_force(rng):
-    n_p, n_q = 300, 200
+@pytest.mark.parametrize(("n_p", "n_q"), [(300, 200), (1500, 900)])  # all pairs; by levels
+def test_prefix_dominance_brute_force(rng, n_p, n_q):
     orders = rng.permutation(n_p + n_q)
     po, qo = orders[:n_p], orders[n_p:]
     pv, qv = rng.integers(0, 20, n_p).astype(float), rng.integers(0, 20, n_q).astype(float)
