@@ -304,7 +304,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
     try:
         return int(args.func(args) or 0)
-    except (ValueError, FileNotFoundError, IsADirectoryError, PermissionError, KeyError) as exc:
+    except (ValueError, OSError, KeyError) as exc:
+        # OSError covers missing files, a file where a folder is wanted, permissions, a full disk
         msg = exc.args[0] if isinstance(exc, KeyError) and exc.args else exc
         print(f"aeproc {args.command}: error: {msg}", file=sys.stderr)
         return 2

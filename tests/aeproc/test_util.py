@@ -48,3 +48,14 @@ def test_cli_info_runs_and_reports_version(capsys):
 
     assert main(["info"]) == 0
     assert f"aeproc {__version__}" in capsys.readouterr().out
+
+
+def test_cli_output_folder_that_is_a_file_is_one_line_not_a_traceback(tmp_path, capsys):
+    blocker = tmp_path / "not-a-folder"
+    blocker.write_text("x")
+    assert main(["demo", "-o", str(blocker)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1  # one line, no traceback
+    assert "not-a-folder" in err
+    assert "Traceback" not in err
+    assert blocker.read_text() == "x"  # the file in the way is left as it was
