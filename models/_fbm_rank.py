@@ -328,9 +328,11 @@ def classify(
         if bad_lo:
             down += max(c - lo_min, down // 2) + 16
     strong = above.copy()
-    # Twice the drift seen: a second pass to widen costs more than a wider window.
-    hint = Hint(2 * max(hi_max - int(a_hi[0]), lo_rise) + 16,
-                2 * max(int(a_hi[0]) - int(a_hi.min()), lo_fall) + 16, floor, ceil)
+    # Twice the drift seen, each side at least a quarter of the other (the drift reverses
+    # early on): a second pass to widen costs more than a wider window.
+    rise = 2 * max(hi_max - int(a_hi[0]), lo_rise)
+    fall = 2 * max(int(a_hi[0]) - int(a_hi.min()), lo_fall)
+    hint = Hint(max(rise, fall // 4) + 16, max(fall, rise // 4) + 16, floor, ceil)
     amb = np.flatnonzero(~(above | below))
     if amb.size == 0:
         return strong, hint
