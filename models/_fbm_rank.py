@@ -312,8 +312,8 @@ def classify(
         # count less the removals beating z_lo (small c, the range rule).
         lo0 = _count0(z_lo, pool, n_above, strict)
         lo_fall = 0 if np.isinf(z_lo) else int(np.count_nonzero(_beats(x_out, z_lo, strict)))
-        if lo0 - lo_fall >= c:
-            lo_min, lo_rise = lo0 - lo_fall, 0
+        if lo0 - lo_fall >= c:  # (the bound is no estimate of the drift: not in the hint)
+            lo_min, lo_rise, lo_fall = lo0 - lo_fall, 0, 0
         else:
             a_lo = _counts_at(z_lo, pool, n_above, x_in, x_out, strict)
             lo_min, lo_rise, lo_fall = int(a_lo.min()), int(a_lo.max()) - lo0, lo0 - int(a_lo.min())
