@@ -35,9 +35,11 @@ M, LAM, EPS = 2.0, 1.0, 5.0
 
 
 def _timed(func, *args, **kw):
-    t0 = time.perf_counter()
+    """``(result, CPU seconds)``: the code timed is single-threaded numpy, and CPU time is
+    not inflated when other processes share the machine (wall time is)."""
+    t0 = time.process_time()
     out = func(*args, **kw)
-    return out, time.perf_counter() - t0
+    return out, time.process_time() - t0
 
 
 def _run(N: int, rule: str, repeats: int):
@@ -54,12 +56,15 @@ def _run(N: int, rule: str, repeats: int):
     return res.n_events, res.n_strong, best, None
 
 
-def _literal_rate(N: int, rule: str, n_lit: int) -> float:
-    # ε at which ~n_lit first breaks are expected: N F(ε) = n_lit.
-    eps = LAM * (-math.log1p(-min(n_lit / N, 0.5))) ** (1 / M)
-    lres, ldt = _timed(fbm.simulate_literal, N, m=M, lam=LAM, eps_max=eps, rule=rule,
-                       rng=np.random.default_rng(1))
-    return lres.n_events / ldt
+def _literal_rate(N: int, rule: str, n_lit: int, repeats: int) -> float:
+    """Best events/s of ``repeats`` literal runs to the ε of ~``n_lit`` first breaks."""
+    eps = LAM * (-math.log1p(-min(n_lit / N, 0.5))) ** (1 / M)  # N F(ε) = n_lit
+    best = 0.0
+    for _ in range(repeats):
+        lres, ldt = _timed(fbm.simulate_literal, N, m=M, lam=LAM, eps_max=eps, rule=rule,
+                           rng=np.random.default_rng(1))
+        best = max(best, lres.n_events / ldt)
+    return best
 
 
 def throughput(sizes: list[int], n_lit: int) -> tuple[str, list[str]]:
@@ -69,7 +74,7 @@ def throughput(sizes: list[int], n_lit: int) -> tuple[str, list[str]]:
             n_ev, n_strong, dt, rss = _run(N, rule, repeats=3 if N <= 10**5 else 1)
             rate = n_ev / dt
             if N <= 100_000:
-                lrate = _literal_rate(N, rule, n_lit)
+                lrate = _literal_rate(N, rule, n_lit, repeats=3)
                 lit = f"{lrate:,.0f} | {n_ev / lrate:,.1f} s | {rate / lrate:,.0f}×"
             else:
                 lit = "— | — | —"
@@ -88,11 +93,11 @@ import resource, sys, time
 import numpy as np
 sys.path.insert(0, {repo!r})
 from models import fbm
-t0 = time.perf_counter()
+t0 = time.process_time()
 res = fbm.simulate({N}, m=2.0, lam=1.0, eps_max=5.0, rule={rule!r}, keep_events=False,
                    strain_grid=np.linspace(0, 5, 501), energy_edges=np.linspace(0, 5, 101),
                    rng=np.random.default_rng(1))
-dt = time.perf_counter() - t0
+dt = time.process_time() - t0
 print(res.n_events, res.n_strong, dt, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
 """
 
@@ -161,10 +166,14 @@ def main(quick: bool = False) -> str:
         "",
         "### Exact event-driven simulation vs the literal procedure",
         "",
-        f"m = 2, λ = 1, ε ≤ 5, on-the-fly stress (501 strains) and energy bins (100); best of 3 "
-        f"runs for N ≤ 10⁵. The literal procedure (O(N) per event) is timed over its first "
-        f"~{n_lit} breaks and extrapolated to the full run's event count (its cost per event "
-        "does not depend on ε).",
+        f"m = 2, λ = 1, ε ≤ 5, on-the-fly stress (501 strains) and energy bins (100); CPU "
+        f"time, best of 3 runs for N ≤ 10⁵ (both simulations). The literal procedure is the "
+        f"paper's steps in plain numpy, per event: `np.argmin` over the N next-failure "
+        f"strains (step 2), one O(N) scan to classify (count of thresholds above t, or their "
+        f"maximum), the new threshold drawn through the same counter-based hash (numpy on a "
+        f"1-element array) and Python bookkeeping. It is timed over its first ~{n_lit} "
+        "breaks and extrapolated to the full run's event count (its cost per event does not "
+        "depend on ε). Goal: exact / literal ≥ 1000× at N = 10⁵.",
         "",
         t_table,
         "",
