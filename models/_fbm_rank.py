@@ -14,10 +14,11 @@ strong when ``count_k < c``.
 :func:`classify` answers this exactly and without a per-event Python loop:
 
 1. a window ``(z_lo, z_hi]`` of values around the ``c``-th largest is chosen from
-   ``X0`` (``np.partition``); for a *fixed* value ``z`` the count at every event is
-   one cumulative sum, so events whose query lies above ``z_hi`` (with fewer than
-   ``c`` values beating ``z_hi``) are strong and those below ``z_lo`` (with at
-   least ``c`` beating ``z_lo``) are weak, for certain;
+   ``X0`` (``np.partition`` of a band of values around it, carried from chunk to
+   chunk, so there is no O(N) partition per chunk); for a *fixed* value ``z`` the
+   count at every event is one cumulative sum, so events whose query lies above
+   ``z_hi`` (with fewer than ``c`` values beating ``z_hi``) are strong and those below
+   ``z_lo`` (with at least ``c`` beating ``z_lo``) are weak, for certain;
 2. the few remaining queries are answered exactly by counting only the values
    inside the window: an offline 2-D dominance count (:func:`prefix_dominance`),
    O(n log n) over those few points. If some query is neither certain nor inside
