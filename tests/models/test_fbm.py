@@ -212,6 +212,26 @@ def test_mean_stress_converges_like_inverse_sqrt_n():
     assert slope == pytest.approx(-0.5, abs=0.15)
 
 
+@pytest.mark.slow
+def test_ten_million_fibers_streamed_against_renewal():
+    # N = 10⁷ with keep_events=False: reductions on the fly, no event table (bounded memory;
+    # peak RSS is measured in benchmarks/bench_fbm.py). ε ≤ 0.5 keeps it to ~2e6 events.
+    N, eps = 10_000_000, np.linspace(0.0, 0.5, 26)
+    res = fbm.simulate(N, m=2.0, lam=1.0, eps_max=0.5, keep_events=False, strain_grid=eps,
+                       energy_edges=eps, rng=np.random.default_rng(1))
+    assert res.events is None
+    pred = renewal(m=2.0, lam=1.0, strain=eps)
+    # 6 σ(ε)/√N (+ the solver's error): as test_mean_stress_converges_like_inverse_sqrt_n.
+    tol = 6 * pred.carried_strain_std / np.sqrt(N) + 1e-5
+    assert np.all(np.abs(res.stress(eps) / N - pred.mean_carried_strain) <= tol)
+    # break count: a sum of N independent per-fiber counts; ≤ Poisson variance at ε ≤ 0.5,
+    # so 6 √(N M) bounds it with probability > 1 − 1e-8.
+    expected = N * pred.cumulative_events[-1]
+    assert abs(res.n_events - expected) <= 6 * math.sqrt(expected)
+    # energy balance to round-off, as test_energy_balance, at the largest N
+    assert res.work == pytest.approx(res.released_energy + res.stored_energy, rel=1e-10)
+
+
 @pytest.mark.parametrize(("m", "N"), [(0.5, 19_600), (50.0, 1225)])
 def test_mean_stress_extremes_against_renewal(m, N):
     # Heavy tail (m = 0.5) and near-synchronous breaking (m = 50): the same √N law holds.
