@@ -26,14 +26,17 @@ def test_m1_closed_forms(lam):
     # to be of the right size below.
     np.testing.assert_allclose(p.mean_carried_strain, lam * (1 - ex), atol=5e-6 * lam)
     np.testing.assert_allclose(p.mean_stress, E * lam * (1 - ex), atol=5e-6 * lam * E)
-    np.testing.assert_allclose(p.cumulative_events, x, atol=5e-5)
-    np.testing.assert_allclose(p.event_rate, 1 / lam, atol=5e-5 / lam)
+    # 2.5e-5 = step² (in units of λ) for the other quantities, all O(step²): measured 1.25e-5
+    # (cumulative events), 8e-6 (energy rate), 6e-6 (energy, std), 2e-6 (event rate)
+    step2 = (1 / 200) ** 2
+    np.testing.assert_allclose(p.cumulative_events, x, atol=step2)
+    np.testing.assert_allclose(p.event_rate, 1 / lam, atol=step2 / lam)
     np.testing.assert_allclose(p.energy_release_rate, E * lam * (1 - ex * (1 + x)),
-                               atol=5e-5 * E * lam)
+                               atol=step2 * E * lam)
     np.testing.assert_allclose(p.cumulative_energy,
-                               E * lam**2 * (x - 2 * (1 - ex) + x * ex), atol=5e-5 * E * lam**2)
+                               E * lam**2 * (x - 2 * (1 - ex) + x * ex), atol=step2 * E * lam**2)
     var = 2 * lam**2 * (1 - ex * (1 + x)) - (lam * (1 - ex)) ** 2
-    np.testing.assert_allclose(p.carried_strain_std, np.sqrt(var), atol=5e-5 * lam)
+    np.testing.assert_allclose(p.carried_strain_std, np.sqrt(var), atol=step2 * lam)
     true_err = np.abs(p.mean_carried_strain - lam * (1 - ex)).max()
     # The Richardson estimate must be an honest size of the error: within a factor 3.
     assert true_err / 3 <= p.error_estimate["mean_carried_strain"] <= 3 * true_err + 1e-12
@@ -45,14 +48,18 @@ def test_stationary_limits(m):
     # event rate 1/μ; energy rate E E[t²]/(2μ). Weibull with m > 1 converges fast (ε = 12 λ).
     lam, E = 0.7, 1.3
     p = renewal(m=m, lam=lam, E=E, strain=[12 * lam])
-    mu = weibull_moment(1, m=m, lam=lam)
-    m2, m3 = weibull_moment(2, m=m, lam=lam), weibull_moment(3, m=m, lam=lam)
-    # 1e-5 relative: discretisation O(step²) ~ 1e-6 and residual transient < 1e-7 at 12 λ.
+    # Weibull moments E[t^k] = λ^k Γ(1 + k/m), written out (independent of models.renewal)
+    mu, m2, m3 = (lam**k * special.gamma(1 + k / m) for k in (1, 2, 3))
+    for k, ref in zip((1, 2, 3), (mu, m2, m3), strict=True):
+        assert weibull_moment(k, m=m, lam=lam) == pytest.approx(ref, rel=1e-14)  # round-off
+    # 1e-5 relative: discretisation O(step²) ~ 1e-6 and residual transient < 1e-7 at 12 λ
+    # (measured ≤ 1.1e-6 for every quantity below).
     np.testing.assert_allclose(p.mean_carried_strain[0], m2 / (2 * mu), rtol=1e-5)
     np.testing.assert_allclose(p.carried_strain_std[0],
-                               np.sqrt(m3 / (3 * mu) - (m2 / (2 * mu)) ** 2), rtol=1e-4)
+                               np.sqrt(m3 / (3 * mu) - (m2 / (2 * mu)) ** 2), rtol=1e-5)
     np.testing.assert_allclose(p.event_rate[0], 1 / mu, rtol=1e-5)
     np.testing.assert_allclose(p.energy_release_rate[0], E * m2 / (2 * mu), rtol=1e-5)
+    # 1e-14: a closed form evaluated twice (gamma functions), round-off only
     np.testing.assert_allclose(p.asymptotic_energy_release_rate, E * m2 / (2 * mu), rtol=1e-14)
 
 
@@ -102,6 +109,7 @@ def test_threshold_pdf_normalised_and_m1_form(m):
     # Energies: U = t²/2 maps the threshold density by dt/dU = 1/t.
     t = np.array([0.3, 1.2])
     u = 0.5 * t**2
+    # 1e-12: a change of variables (one sqrt and one division), round-off only
     np.testing.assert_allclose(p.energy_pdf(u, window=(1, 2)),
                                p.threshold_pdf(t, window=(1, 2)) / t, rtol=1e-12)
 
@@ -116,6 +124,8 @@ def test_m1_threshold_pdf_closed_form():
         return np.where(x >= 0, 1 + x / lam, 0.0)
 
     g = np.exp(-t / lam) / lam * (measure(b - t) - measure(a - t)) / ((b - a) / lam)
+    # 1e-5 = 0.4 step² (default step λ/200): the renewal function is O(step²) accurate
+    # (measured 5e-7 for the density, 3e-6 for the window count)
     np.testing.assert_allclose(p.threshold_pdf(t, window=(a, b)), g, atol=1e-5)
     assert p.events_in_window((a, b)) == pytest.approx((b - a) / lam, abs=1e-5)
 
