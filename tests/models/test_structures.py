@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 import math
-import time
 import warnings
 
 import numpy as np
 import pytest
+import scipy.linalg
 
 from models.contact import (
     GLASS,
@@ -58,9 +58,10 @@ def test_stiffness_is_htkch_and_matches_naive_assembly(geometry):
     np.testing.assert_allclose(s.K, Kfull[np.ix_(f, f)], atol=1e-12 * scale)
     np.testing.assert_allclose(s.K, _naive_stiffness(s), atol=1e-12 * scale)
     assert np.array_equal(s.K, s.K.T)
-    # rows of H: each contact's frame is orthonormal, so H H^T = 2 I (two particles)
+    # rows of H: each contact's frame is orthonormal, so H H^T = 2 I (two particles);
+    # 1e-14: round-off of products of unit 3-vectors (measured 4e-16)
     np.testing.assert_allclose(H @ H.T, 2 * np.eye(H.shape[0]) - _neighbour_terms(s),
-                               atol=1e-12)
+                               atol=1e-14)
 
 
 def _neighbour_terms(s):
@@ -87,6 +88,7 @@ def test_tetrahedron_closed_form(tangential):
     sigma = 45e3
     s = tetrahedron(radius_m=R, confining_stress_Pa=sigma, tangential=tangential)
     F = sigma * (2 * R) ** 2 / math.sqrt(6)  # W / (3 cos θ), cos θ = √(2/3)
+    # 1e-14 here and for the geometry below: a few float64 operations, round-off only
     np.testing.assert_allclose(s.contact_forces_N, F, rtol=1e-14)
     kn = normal_stiffness(F, R_eff_m=R / 2, E_eff_Pa=E_EFF)
     kt = 0.0
@@ -109,18 +111,20 @@ def test_modes_mass_normalised():
                     damping=RayleighDamping(alpha_per_s=50.0, beta_s=1e-8))
     m = s.modes()
     Phi = m.shapes
-    # 1e-10: eigh's residuals on an 18x18 problem with ~1e2 stiffness spread
-    np.testing.assert_allclose(Phi.T @ s.M @ Phi, np.eye(18), atol=1e-10)
+    # 1e-13 of each matrix's scale: eigh is backward stable, residuals ~ n ε = 4e-15 for this
+    # 18x18 problem (measured ≤ 3.3e-15 for all four projections below)
+    np.testing.assert_allclose(Phi.T @ s.M @ Phi, np.eye(18), atol=1e-13)
     np.testing.assert_allclose(Phi.T @ s.K @ Phi, np.diag(m.omega_rad_s**2),
-                               atol=1e-10 * m.omega_rad_s.max() ** 2)
+                               atol=1e-13 * m.omega_rad_s.max() ** 2)
     # Rayleigh modal damping: ΦᵀCΦ = diag(α + β ω²) = diag(2 ζ ω)
     np.testing.assert_allclose(Phi.T @ s.C @ Phi, np.diag(50.0 + 1e-8 * m.omega_rad_s**2),
-                               atol=1e-9 * (50 + 1e-8 * m.omega_rad_s.max() ** 2))
+                               atol=1e-13 * (50 + 1e-8 * m.omega_rad_s.max() ** 2))
+    # 1e-14: ζ = α/(2ω) + βω/2 is two products and a sum, round-off only
     np.testing.assert_allclose(m.zeta, 50 / (2 * m.omega_rad_s) + 1e-8 * m.omega_rad_s / 2,
                                rtol=1e-14)
     sm = s.with_damping(ModalDamping(0.02))
     np.testing.assert_allclose(Phi.T @ sm.C @ Phi, np.diag(0.04 * m.omega_rad_s),
-                               atol=1e-9 * 0.04 * m.omega_rad_s.max())
+                               atol=1e-13 * 0.04 * m.omega_rad_s.max())
 
 
 def _analytic_chain(n_free, kn, kt, m):
@@ -141,18 +145,19 @@ def test_straight_chain_matches_spring_mass_chain():
 
 def test_1000_particle_chain_banded_fast_and_exact():
     s = force_chain(1000, contact_force_N=0.1)
-    t0 = time.perf_counter()
     m = s.modes()
-    elapsed = time.perf_counter() - t0
+    # the fast path is taken; its speed is measured in benchmarks/bench_response.py (never
+    # asserted here: a wall-clock bound in a unit test only measures the machine's load)
     assert m.method == "banded"
-    assert elapsed < 30  # "in seconds": ~1.5 s measured on 2 cores; generous for CI load
     kn, kt = s.k_n_N_per_m[0], s.k_t_N_per_m[0]
     # 1e-9: the bound; the lowest mode has ω²/ω²_max ≈ 2.5e-6, so eigenvalue
     # round-off eps·ω²_max is ≈ 1e-10 of it
     np.testing.assert_allclose(m.frequencies_Hz, _analytic_chain(998, kn, kt, MASS),
                                rtol=1e-9)
     Phi = m.shapes[:, :5]
-    np.testing.assert_allclose(Phi.T @ (s.mass_vector[:, None] * Phi), np.eye(5), atol=1e-9)
+    # 1e-12: orthogonality of a backward-stable symmetric eigensolver, ~ n ε = 7e-13 at
+    # n = 2994 (measured 4e-16)
+    np.testing.assert_allclose(Phi.T @ (s.mass_vector[:, None] * Phi), np.eye(5), atol=1e-12)
 
 
 def test_banded_equals_dense_on_zigzag():
@@ -167,14 +172,24 @@ def test_zero_tangential_stiffness_reports_zero_modes():
     straight = force_chain(8, contact_force_N=0.1, tangential="none")
     m = straight.modes()
     assert m.n_zero == 12  # both transverse families of 6 free particles are free to slide
-    assert np.all(np.isfinite(m.frequencies_Hz))
-    assert np.all(m.frequencies_Hz >= 0)
+    # all 18: the spring-mass chain with k_t = 0 (12 zeros, 6 axial modes); atol 1e-7 f_max:
+    # a zero eigenvalue comes out as ~±ε ω²_max, i.e. ω ≲ √ε ω_max = 1.5e-8 ω_max
+    f = m.frequencies_Hz
+    np.testing.assert_allclose(f, _analytic_chain(6, straight.k_n_N_per_m[0], 0.0, MASS),
+                               rtol=1e-12, atol=1e-7 * f.max())
     assert np.all(np.isfinite(m.shapes))
+    # shapes stay mass-normalised on the zero modes too (1e-13: as in the test above)
+    np.testing.assert_allclose(m.shapes.T @ straight.M @ m.shapes, np.eye(18), atol=1e-13)
     zig = force_chain(8, contact_force_N=0.1, tangential="none", geometry="zigzag")
     mz = zig.modes()
     # 6 free spheres joined by 7 central springs: 18 − 7 = 11 mechanisms
     assert mz.n_zero == 11
-    assert not np.any(np.isnan(mz.frequencies_Hz))
+    # frequencies against scipy's generalized eigh of (K, M), negative round-off clipped;
+    # 1e-7 f_max as above for the zeros, 1e-12 (3x3-block round-off) for the others
+    w2 = scipy.linalg.eigh(zig.K, zig.M, eigvals_only=True)
+    ref = np.sqrt(np.clip(w2, 0.0, None)) / (2 * math.pi)
+    np.testing.assert_allclose(mz.frequencies_Hz, ref, rtol=1e-12,
+                               atol=1e-7 * mz.frequencies_Hz.max())
     assert np.all(mz.zeta[mz.omega_rad_s == 0] == 0)  # modal ζ on a zero mode: no damping
 
 
@@ -209,9 +224,11 @@ def test_paper_presets_land_in_band():
 
 
 def test_stress_rules_and_guards():
-    assert load_from_stress(1e3, radius_m=1e-3, area_rule="square") == pytest.approx(4e-3)
+    # W = σ (2R)² or σ π R²: one or two products, round-off only (1e-15)
+    assert load_from_stress(1e3, radius_m=1e-3, area_rule="square") == pytest.approx(
+        4e-3, rel=1e-15)
     assert load_from_stress(1e3, radius_m=1e-3, area_rule="circle") == pytest.approx(
-        math.pi * 1e-3)
+        math.pi * 1e-3, rel=1e-15)
     with pytest.raises(ValueError, match="Unknown area_rule 'hex'"):
         load_from_stress(1e3, radius_m=1e-3, area_rule="hex")
     with pytest.raises(ValueError, match="exactly one of contact_force_N and confining"):
@@ -236,7 +253,8 @@ def test_chain_stress_force_rule_on_zigzag():
     axis = s.positions_m[-1] - s.positions_m[0]
     axis /= np.linalg.norm(axis)
     W = 45e3 * math.pi * R**2
-    # statics along the axis: F_c |n_c · axis| = W on every contact
+    # statics along the axis: F_c |n_c · axis| = W on every contact (1e-13: round-off of
+    # the normals and the projection, measured exact)
     np.testing.assert_allclose(s.contact_forces_N * np.abs(s.normals @ axis), W, rtol=1e-13)
 
 
