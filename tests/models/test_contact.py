@@ -17,7 +17,8 @@ E_EFF = C.contact_modulus(GLASS)
 
 def test_effective_quantities_unlike_spheres():
     steel = Material(210e9, 0.30, 7850.0)
-    # exact arithmetic: closed forms written out independently
+    # closed forms written out independently; 1e-15/1e-14: a few ulps of round-off in the
+    # handful of operations each takes
     assert C.reduced_radius(1e-3, 3e-3) == pytest.approx(0.75e-3, rel=1e-15)
     assert C.reduced_radius(1e-3, math.inf) == 1e-3
     assert C.reduced_mass(2.0, 6.0) == pytest.approx(1.5, rel=1e-15)
@@ -96,26 +97,42 @@ def _numerical_tc(m, R, E, v):
     return sol.t_events[0][-1], sol
 
 
+def _sphere_mass(rho, R):
+    return rho * 4 / 3 * math.pi * R**3
+
+
+M1 = _sphere_mass(2500.0, 1e-3)
+M_STEEL = _sphere_mass(7850.0, 3e-3)
+
+
 @pytest.mark.parametrize(
-    ("R2", "m2", "mat2"),
-    [(None, None, None), (3e-3, None, Material(210e9, 0.3, 7850.0)), (math.inf, math.inf, None)],
+    ("R2", "m2", "mat2", "m_red"),
+    [(None, None, None, M1 / 2),
+     (3e-3, None, Material(210e9, 0.3, 7850.0), M1 * M_STEEL / (M1 + M_STEEL)),
+     (math.inf, math.inf, None, M1)],
 )
-def test_collision_duration_matches_ode(R2, m2, mat2):
+def test_collision_duration_matches_ode(R2, m2, mat2, m_red):
     c = C.collision(radius_m=1e-3, material=GLASS, speed_m_s=0.05, radius2_m=R2,
                     mass2_kg=m2, material2=mat2)
-    t_num, sol = _numerical_tc(c.reduced_mass_kg, c.reduced_radius_m, c.contact_modulus_Pa, 0.05)
-    assert c.duration_s == pytest.approx(t_num, rel=1e-6)  # the issue's bound; DOP853 at 1e-13
-    assert c.max_indentation_m == pytest.approx(sol.y_events[1][0][0], rel=1e-6)
-    # elastic rebound: exit speed = entry speed, impulse 2 m* v
-    assert sol.y_events[0][-1][1] == pytest.approx(-0.05, rel=1e-8)
-    assert c.impulse_Ns == pytest.approx(2 * c.reduced_mass_kg * 0.05, rel=1e-15)
+    # m* from ρ·4πR³/3 written out (equal sphere, steel sphere, wall); 1e-14: round-off
+    assert c.reduced_mass_kg == pytest.approx(m_red, rel=1e-14)
+    t_num, sol = _numerical_tc(m_red, c.reduced_radius_m, c.contact_modulus_Pa, 0.05)
+    # 1e-10 (the issue asked 1e-6): DOP853 at rtol 1e-13 locates the events to ~1e-13
+    # (measured 2.5e-14 for t_c, 5e-14 for δ_max, 2e-13 for the exit speed)
+    assert c.duration_s == pytest.approx(t_num, rel=1e-10)
+    assert c.max_indentation_m == pytest.approx(sol.y_events[1][0][0], rel=1e-10)
+    # elastic rebound: exit speed = entry speed (1e-10: as above), impulse 2 m* v (1e-14: m*
+    # written out another way, round-off)
+    assert sol.y_events[0][-1][1] == pytest.approx(-0.05, rel=1e-10)
+    assert c.impulse_Ns == pytest.approx(2 * m_red * 0.05, rel=1e-14)
 
 
 def test_collision_constant_closed_form():
     # C = 2 ∫0^1 dx / √(1 − x^{5/2}), the integral form behind Eq. 2
     integral, _ = quad(lambda x: 1 / np.sqrt(1 - x**2.5), 0, 1, epsabs=0, epsrel=1e-13)
     c_const = C.COLLISION_CONSTANT
-    assert c_const == pytest.approx(2 * integral, rel=1e-10)
+    # 1e-12: quad at epsrel 1e-13 on a 1/√ endpoint singularity (measured 3e-14)
+    assert c_const == pytest.approx(2 * integral, rel=1e-12)
     assert c_const == pytest.approx(2.943, abs=5e-4)  # errata's rounded value
 
 
@@ -124,7 +141,7 @@ def test_paper_bead_both_conventions():
     paper = C.collision(**kw, convention="paper")
     text = C.collision(**kw)
     assert paper.duration_s == pytest.approx(13e-6, rel=0.03)  # paper's two-digit 13 µs
-    assert paper.cutoff_Hz == pytest.approx(77e3, rel=0.03)
+    assert paper.cutoff_Hz == pytest.approx(77e3, rel=0.03)  # two digits quoted -> 3 %
     # errata: textbook 11.5 µs / 87 kHz (three digits quoted -> 1 %)
     assert text.duration_s == pytest.approx(11.5e-6, rel=0.01)
     assert text.cutoff_Hz == pytest.approx(87e3, rel=0.01)
