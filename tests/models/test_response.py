@@ -112,8 +112,13 @@ def test_zero_damping_at_resonance_raises(method):
     f1 = s.modes().frequencies_Hz[2]
     with pytest.raises(ValueError, match=r"undamped \(ζ = 0\) and a requested frequency"):
         frf(s, [1e3, f1], input_dof=IN, output_dof=OUT, method=method)
-    H = frf(s, [1e3, 1.01 * f1], input_dof=IN, output_dof=OUT, method=method)
-    assert np.all(np.isfinite(H))  # off resonance it is fine
+    f = np.array([1e3, 1.01 * f1])
+    H = frf(s, f, input_dof=IN, output_dof=OUT, method=method)
+    # off resonance it is fine: the undamped receptance (K − ω²M)⁻¹, by a plain dense solve;
+    # 1e-11: 1 % from a resonance the modal sum cancels terms ~50x its value (measured 4e-13)
+    i, o = s.dof(*IN), s.dof(*OUT)
+    ref = [np.linalg.solve(s.K - (2 * np.pi * fk) ** 2 * s.M, np.eye(s.n_dof)[i])[o] for fk in f]
+    np.testing.assert_allclose(H, ref, rtol=1e-11)
 
 
 def test_long_chain_direct_sparse_path():
@@ -168,7 +173,9 @@ def test_acceleration_is_equation_of_motion():
                ("displacement", "velocity", "acceleration"))
     k, m = s.K[2, 2], s.mass_vector[2]
     c = 2 * 0.03 * math.sqrt(k * m)
-    np.testing.assert_allclose(a, (force - c * v - k * x) / m, atol=1e-10 * np.abs(a).max())
+    # 1e-11: round-off of the recursion and of the cancellation in f − c v − k x
+    # (measured 3.6e-13)
+    np.testing.assert_allclose(a, (force - c * v - k * x) / m, atol=1e-11 * np.abs(a).max())
 
 
 def test_impulse_response_closed_form():
@@ -190,9 +197,9 @@ def test_fft_wraparound_guard():
         respond(ZIG, force, method="fft", wraparound="raise", **kw)
     padded = respond(ZIG, force, method="fft", **kw)
     # the padded FFT agrees with the exact recursion up to the band-limited reading of the
-    # sampled input: compare at a well-sampled (fs ≫ f_max) level of 1e-2
+    # sampled input: compare at a well-sampled (fs ≫ f_max) level of 1e-2 (measured 1.2e-3)
     exact = respond(ZIG, force, **kw)
-    assert np.max(np.abs(padded - exact)) < 0.05 * np.max(np.abs(exact))
+    assert np.max(np.abs(padded - exact)) < 1e-2 * np.max(np.abs(exact))
     with pytest.raises(ValueError, match="undamped mode never rings down"):
         respond(ZIG.with_damping(ModalDamping(0.0)), force, method="fft", **kw)
 
@@ -235,6 +242,7 @@ def test_zero_modes_in_time_and_frequency():
     other = respond(s, np.full(n, F), fs=fs, input_dof=(2, "x"), output_dof=(3, "x"))
     assert np.max(np.abs(other)) <= 1e-12 * np.max(np.abs(x))  # decoupled neighbours
     H = frf(s, [1e3, 1e4], input_dof=(2, "x"), output_dof=(2, "x"))
+    # free mass: H = −1/(m ω²); 1e-12: round-off of the modal sum (measured 2e-16)
     np.testing.assert_allclose(H, -1 / (m * (2 * np.pi * np.array([1e3, 1e4])) ** 2),
                                rtol=1e-12)
     with pytest.raises(ValueError, match=r"zero \(rigid or mechanism\) mode and 0 Hz"):
