@@ -122,8 +122,10 @@ def test_centred_sensor_closed_form():
     rho = R0 * np.sqrt(1 / g_all - 1)
     np.testing.assert_allclose(spreading_factor_ccdf(g_all, plane, sensor, geometry="continuous"),
                                square_disc_area(rho, 0.075) / AREA, rtol=1e-12, atol=1e-15)
-    # g below its minimum (the corners): every source has G > g
-    assert spreading_factor_ccdf(0.0, plane, sensor, geometry="continuous") == pytest.approx(1.0)
+    # g below its minimum (the corners): every source has G > g (1e-15: the full square's
+    # area over itself, round-off only)
+    assert spreading_factor_ccdf(0.0, plane, sensor, geometry="continuous") == pytest.approx(
+        1.0, abs=1e-15)
 
 
 @pytest.mark.parametrize("foot", [(0.02, -0.03), (0.1, 0.01), (-0.09, 0.12)])
@@ -178,6 +180,7 @@ def test_callable_quadrature_matches_closed_form_for_exponential_source():
         -np.expm1(-x * rho_c**2 / (R0**2 * mu)))
     # 1e-12: smoothstep-mapped 32-node Gauss–Legendre is converged to round-off (benchmark)
     np.testing.assert_allclose(pred._joint(x, True, False), ref, rtol=1e-12)
+    # the cone's disc inside the square: π ρc²/A in closed form, round-off only (1e-12)
     assert pred.cone_fraction == pytest.approx(np.pi * rho_c**2 / AREA, rel=1e-12)
 
 
@@ -206,6 +209,7 @@ def test_lattice_prediction_with_a_sample_is_the_exact_double_average(rng):
     g, c = spreading_factor(xyz, sensor), in_cone(xyz, sensor)
     pairs = g[:, None] * e[None, :]
     pred = predicted_received_distribution(e, plane, sensor)
+    # abs 1e-15: a mean of 0/1 over 144 × 300 pairs, round-off only
     assert pred.detected_fraction == pytest.approx(np.mean(c[:, None] & (pairs >= 0.1)), abs=1e-15)
     assert pred.cone_fraction == np.mean(c)
     xq = np.quantile(pairs, [0.1, 0.5, 0.9])
@@ -273,6 +277,7 @@ def test_cone_to_zero_keeps_only_the_site_under_the_sensor(rng):
     assert pred.cone_fraction == 1 / plane.n_sites
     # only g = 1 remains: the detected received distribution is the source one
     x = np.quantile(ev["energy"], [0.2, 0.5, 0.8])
+    # 1e-12: the same counts over 20 000 energies, round-off of the normalisation only
     np.testing.assert_allclose(pred.ccdf(x), [(ev["energy"] > v).mean() for v in x], rtol=1e-12)
     # continuous plane: the footprint π (r0 tan α)² / A → 0
     cont = Sensor((0.0, 0.0, R0), cone_half_angle_rad=0.0)
@@ -280,7 +285,9 @@ def test_cone_to_zero_keeps_only_the_site_under_the_sensor(rng):
     for a in (1e-1, 1e-3, 1e-6):
         s = Sensor((0.0, 0.0, R0), cone_half_angle_rad=a)
         got = spreading_factor_ccdf(0.0, plane, s, geometry="continuous")
-        assert got == pytest.approx(np.pi * (R0 * np.tan(a)) ** 2 / AREA, rel=1e-10)
+        # 1e-12: the footprint disc lies inside the plane, so its area is the closed form
+        # π (r0 tan α)², round-off only (measured exact); tightened from an unstated 1e-10
+        assert got == pytest.approx(np.pi * (R0 * np.tan(a)) ** 2 / AREA, rel=1e-12)
 
 
 @pytest.mark.parametrize("geometry", ["lattice", "continuous"])
@@ -293,6 +300,7 @@ def test_cone_of_half_pi_is_no_cone(rng, geometry):
     x = np.geomspace(1e-3, 3, 30)
     a = predicted_received_distribution(ev["energy"], plane, open_, geometry=geometry)
     b = predicted_received_distribution(ev["energy"], plane, wide, geometry=geometry)
+    # 1e-14: a cone of π/2 sees the whole plane, so the fraction is 1 up to round-off
     assert a.cone_fraction == b.cone_fraction == pytest.approx(1.0, abs=1e-14)
     np.testing.assert_array_equal(a.ccdf(x), b.ccdf(x))
     assert a.detected_fraction == b.detected_fraction
@@ -306,6 +314,8 @@ def test_zero_threshold_detects_every_event_in_view(rng, geometry):
     _, detected = apply(ev, plane, sensor)
     assert np.array_equal(detected, in_cone(plane.positions_m(ev["ix"], ev["iy"]), sensor))
     pred = predicted_received_distribution(ev["energy"], plane, sensor, geometry=geometry)
+    # 1e-14: with no threshold "detected" and "in the cone" are the same set, so only the
+    # summation order can differ (measured ≤ 4e-16)
     assert pred.detected_fraction == pytest.approx(pred.cone_fraction, rel=1e-14)
     x = np.geomspace(1e-3, 3, 20)
     np.testing.assert_allclose(pred.ccdf(x), pred.ccdf(x, given="cone"), rtol=1e-14)
