@@ -81,15 +81,19 @@ def test_fig3_follows_renewal_theory():
     var = np.histogram(res.events["strain"], edges, weights=res.events["energy"] ** 2)[0]
     ok, chi2, dof = _chi2_ok(obs, exp, var)
     assert ok, (chi2, dof)
-    # late rate → the renewal asymptote E[t²]/(2E[t]) = 1/√π (within 1e-3 of the prediction)
+    # late rate → the renewal asymptote E[t²]/(2E[t]) = 1/√π: the closed form to round-off
+    # (1e-12), and the last bin's prediction within 1e-5: the transient left at ε ≈ 6 plus the
+    # solver's O(step²) ~ 1e-6 (measured 2e-7; was an unexplained 1e-3)
     assert d.asymptotic_energy_release_rate == pytest.approx(1 / math.sqrt(math.pi), rel=1e-12)
     assert d.energy_release_rate_predicted[-1] == pytest.approx(1 / math.sqrt(math.pi),
-                                                                abs=1e-3)
+                                                                abs=1e-5)
     # phase energy distributions: multinomial χ² of counts against renewal bin probabilities
     for name, counts in d.phase_counts.items():
         n = counts.sum()
         p = d.phase_probability_predicted[name]
-        assert p.sum() == pytest.approx(1.0, abs=2e-3), name  # bins cover the energies
+        # bins cover the energies: only U < 1e-7 (P(t < 4.5e-4) = 2e-7) falls outside, plus
+        # the solver's O(step²) ~ 1e-6 (measured ≤ 2e-6; was an unexplained 2e-3)
+        assert p.sum() == pytest.approx(1.0, abs=1e-5), name
         keep = n * p > 5  # χ² validity
         ok, chi2, dof = _chi2_ok(counts[keep], n * p[keep], n * p[keep])
         assert ok, (name, chi2, dof)
@@ -158,8 +162,10 @@ def test_fig5_damped_distributions_follow_the_plane_integral():
             assert abs(c.detected_fraction[cls] - p) <= 5 * math.sqrt(p * (1 - p) / src.size) \
                 + 1e-12, (rule, cls)
             # bin probabilities are the same prediction, binned
+            # bins cover [1e-6, 20]: all detected energies, so the bin probabilities sum to 1
+            # up to round-off of a 40-term sum (1e-12; measured exact)
             np.testing.assert_allclose(np.sum(c.received_probability_predicted[cls]), 1.0,
-                                       atol=1e-9)  # bins cover [1e-6, 20]: all detected energies
+                                       atol=1e-12)
 
 
 def test_fig5_without_threshold_detects_everything_and_only_shrinks_energies():
