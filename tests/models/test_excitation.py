@@ -73,6 +73,7 @@ def test_friction_hamming_window_applied(rng):
     kw = dict(fs=5e6, rms_force_N=1e-3, band_Hz=(2e4, 1e6))
     raw = friction_force(**kw, window=None, rng=np.random.default_rng(7))
     win = friction_force(**kw, window="hamming", rng=np.random.default_rng(7))
+    # same draws, then one product per sample with the symmetric Hamming: round-off (1e-14)
     np.testing.assert_allclose(win, raw * np.hamming(raw.size), rtol=1e-14, atol=0)
 
 
