@@ -75,6 +75,13 @@ def test_csv_output_and_stalta(tmp_path, mseed):
     cat = load(out)
     assert len(cat) >= 5
     assert cat.attrs["detector"]["method"] == "recursive_stalta"
+    # the same onsets and ends as the library's STA/LTA on the same Stream (the CSV is lossless)
+    from obspy import read
+
+    ref = detect(read(str(mseed)), method="recursive_stalta", sta_s=2e-4, lta_s=1e-2,
+                 thr_on=4.0, thr_off=1.5)
+    np.testing.assert_array_equal(cat.onset_ns.to_numpy(), ref.onset_ns.to_numpy())
+    np.testing.assert_array_equal(cat.end_sample.to_numpy(), ref.end_sample.to_numpy())
 
 
 def test_onset_aic_option_matches_the_library_and_works_with_stalta(tmp_path, mseed):
@@ -171,8 +178,11 @@ def test_experiment_toml_gives_roles_gain_and_displacement(tmp_path, rng, capsys
     cat = load(out)
     assert set(cat.role) == {"hf"}  # the force channel is not searched for AE hits
     assert len(cat) >= 5
+    # 1e-15: one product per row, round-off only
     np.testing.assert_allclose(cat.displacement_m, 3.3e-5 * cat.onset_s, rtol=1e-15)
-    assert cat.attrs["traces"][cat.trace_id.iloc[0]]["threshold_V"] == pytest.approx(0.05)
+    # 1e-12: dB -> V and back (log10 then a power of 10), round-off only
+    assert cat.attrs["traces"][cat.trace_id.iloc[0]]["threshold_V"] == pytest.approx(0.05,
+                                                                                     rel=1e-12)
     assert [d["path"] for d in cat.attrs["inputs"]] == [str(toml), str(hf), str(force)]
     assert cat.attrs["inputs"][1]["sha256"] == sha256_file(hf)
     # the same hits as thresholding the file at 50 mV directly
