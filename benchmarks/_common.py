@@ -31,3 +31,24 @@ def peak_mb(fn: Callable[[], Any]) -> float:
         return tracemalloc.get_traced_memory()[1] / 1e6
     finally:
         tracemalloc.stop()
+
+
+def peak_rss_mb() -> float:
+    """Peak resident memory of this process (MB): ``VmHWM`` from ``/proc/self/status``.
+
+    Not ``resource.getrusage(RUSAGE_SELF).ru_maxrss``: Linux carries that high-water
+    mark across fork and exec, so a fresh worker started from a large parent (such
+    as ``run_all.py`` after other benchmarks) reports the parent's peak, not its own.
+    ``VmHWM`` belongs to the process's current address space and starts afresh at exec.
+    Falls back to ``ru_maxrss`` where ``/proc`` is absent.
+    """
+    try:
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1024.0  # kB
+    except OSError:
+        pass
+    import resource
+
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # kB on Linux

@@ -7,7 +7,7 @@ and once as MiniSEED (FLOAT32, for the baseline).
 Tables:
 
 1. Pipeline throughput and peak memory, each in its own subprocess (peak RSS from
-   ``resource.getrusage(RUSAGE_SELF).ru_maxrss``): read + recursive STA/LTA +
+   ``VmHWM`` of the worker, see ``benchmarks._common.peak_rss_mb``): read + recursive STA/LTA +
    onsets + signal strength + spectra of every hit —
    *baseline*: ``obspy.read`` (MiniSEED), ObsPy ``recursive_sta_lta`` and
    ``trigger_onset`` on the whole array, a Python loop over hits (signal strength,
@@ -100,9 +100,9 @@ def _preimport() -> None:
 
 
 def _rss_mb() -> float:
-    import resource
+    from benchmarks._common import peak_rss_mb
 
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # KB on Linux
+    return peak_rss_mb()
 
 
 def _worker_baseline(ms: str) -> dict:

@@ -6,7 +6,8 @@ Tables (markdown, returned by :func:`main` and printed):
    λ = 1), both strong/weak rules, keeping only the on-the-fly reductions;
 2. the literal procedure's rate for N ≤ 10⁵, timed over a fixed number of events (the
    first ~``n_lit`` breaks) and extrapolated to the full run; the ratio of the two rates;
-3. peak memory (``ru_maxrss`` of a fresh subprocess) of a run at N = 10⁷;
+3. peak memory (``VmHWM`` of a fresh subprocess: ``benchmarks._common.peak_rss_mb``)
+   of a run at N = 10⁷;
 4. the fixed-step rate form against the exact simulation on the same thresholds: stress
    and energy-release-rate errors versus run time;
 5. the renewal solver's ``step`` knob: error against a 16× finer solve versus time.
@@ -89,16 +90,17 @@ def throughput(sizes: list[int], n_lit: int) -> tuple[str, list[str]]:
 
 
 _MEM_SCRIPT = """
-import resource, sys, time
+import sys, time
 import numpy as np
 sys.path.insert(0, {repo!r})
+from benchmarks._common import peak_rss_mb
 from models import fbm
 t0 = time.process_time()
 res = fbm.simulate({N}, m=2.0, lam=1.0, eps_max=5.0, rule={rule!r}, keep_events=False,
                    strain_grid=np.linspace(0, 5, 501), energy_edges=np.linspace(0, 5, 101),
                    rng=np.random.default_rng(1))
 dt = time.process_time() - t0
-print(res.n_events, res.n_strong, dt, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
+print(res.n_events, res.n_strong, dt, peak_rss_mb())
 """
 
 
@@ -107,7 +109,7 @@ def _subprocess_run(N: int, rule: str) -> tuple[int, int, float, float]:
     code = _MEM_SCRIPT.format(repo=str(REPO), N=N, rule=rule)
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True).stdout.split()
-    return int(out[0]), int(out[1]), float(out[2]), int(out[3]) / 2**20
+    return int(out[0]), int(out[1]), float(out[2]), float(out[3]) / 1024
 
 
 def peak_memory(N: int) -> str:
@@ -177,7 +179,7 @@ def main(quick: bool = False) -> str:
         "",
         t_table,
         "",
-        "### Peak memory (fresh subprocess, `ru_maxrss`, `keep_events=False`)",
+        "### Peak memory (fresh subprocess, `VmHWM`, `keep_events=False`)",
         "",
         "| N | rule | events | time (s) | peak RSS (GiB) |",
         "|---|---|---|---|---|",
