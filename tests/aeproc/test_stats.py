@@ -123,8 +123,11 @@ def test_bootstrap_p_value_rejects_only_the_wrong_model():
     ex = fit_power_law(1.0 + rng.exponential(size=300), xmin=1.0, n_boot=100, rng=rng)
     assert ex.p_value < 0.01  # exponential data are far from a power law at n = 300
     ks = fit_power_law(_pareto(rng, 400, 2.5), xmin_candidates=20, n_boot=20, rng=rng)
-    assert 0.0 <= ks.p_value <= 1.0
+    # with x_min scanned too the data are still a power law: p ~ U(0, 1) under H0, so this
+    # fixed seed is above 0.05 with probability 0.95; and p is a fraction of the 20 draws
+    assert ks.p_value > 0.05
     assert ks.n_boot == 20
+    assert ks.p_value * 20 == pytest.approx(round(ks.p_value * 20), abs=1e-9)
 
 
 def test_likelihood_ratio_picks_the_right_family(rng):
@@ -164,8 +167,13 @@ def test_power_law_table_reports_small_groups():
     cat = pd.DataFrame({"role": ["hf"] * 500 + ["lf"] * 10,
                         "energy_V2s": np.r_[_pareto(rng, 500, 2.0), _pareto(rng, 10, 2.0)]})
     t = power_law_table(cat, min_tail=50).set_index("role")
-    assert np.isfinite(t.loc["hf", "alpha"])
+    # the hf row is the fit of the hf rows alone, and that fit finds the true α = 2 (3 SE)
+    hf = fit_power_law(cat.energy_V2s[cat.role == "hf"].to_numpy(), min_tail=50)
+    assert t.loc["hf", "alpha"] == hf.alpha
+    assert t.loc["hf", "xmin"] == hf.xmin
+    assert abs(t.loc["hf", "alpha"] - 2.0) <= 3 * t.loc["hf", "alpha_se"]
     assert np.isnan(t.loc["lf", "alpha"])
+    assert t.loc["lf", "n"] == 10
     assert "min_tail=50" in t.loc["lf", "note"]
 
 
@@ -173,7 +181,9 @@ def test_power_law_table_reports_small_groups():
 
 
 def test_magnitudes_from_dbae():
-    np.testing.assert_allclose(magnitudes_from_dBAE([20.0, 45.0, 100.0]), [1.0, 2.25, 5.0])
+    # M = dB_AE / 20: one division, round-off only (1e-15)
+    np.testing.assert_allclose(magnitudes_from_dBAE([20.0, 45.0, 100.0]), [1.0, 2.25, 5.0],
+                               rtol=1e-15)
 
 
 @pytest.mark.parametrize(("dm", "estimator"), [(0.05, "aki_utsu"), (0.05, "tinti_mulargia"),
@@ -207,7 +217,8 @@ def test_aki_utsu_residual_bias_for_coarse_bins():
 
 def test_magnitude_of_completeness():
     m = np.r_[np.full(5, 1.0), np.full(30, 1.05), np.full(20, 1.1), np.full(12, 1.15)]
-    assert magnitude_of_completeness(m, bin_width=0.05) == pytest.approx(1.05)  # modal bin
+    # the modal bin, read off the 0.05 grid: 1e-12 of round-off in the bin centre
+    assert magnitude_of_completeness(m, bin_width=0.05) == pytest.approx(1.05, abs=1e-12)
     rng = np.random.default_rng(11)
     b, mc_true, dm = 1.0, 2.0, 0.05
     m = _gr_magnitudes(rng, 20000, b, 1.0, dm)
