@@ -118,7 +118,9 @@ def test_float32_stays_float32(rng):
     _, a32 = event_spectra(x, [10, 500], fs=FS, n_samples=1000)
     _, a64 = event_spectra(x.astype(np.float64), [10, 500], fs=FS, n_samples=1000)
     assert a32.dtype == np.float32
-    np.testing.assert_allclose(a32, a64, rtol=1e-3, atol=1e-5)  # single-precision FFT round-off
+    # single-precision FFT round-off: ~ ε32·log2(nfft) ≈ 6e-7 of the largest bin (measured
+    # 1.3e-7); was rtol 1e-3 + atol 1e-5, up to 1000x looser than float32 allows
+    np.testing.assert_allclose(a32, a64, rtol=0, atol=1e-6 * a64.max())
 
 
 def _damped_events(rng, *, n_events=29, f_res=(54e3, 111e3), tau_s=150e-6, noise=0.01):
@@ -205,7 +207,8 @@ def test_deconvolution_returns_the_input(rng):
     floor = hm.max() * 10 ** (-60 / 20)
     low = (hm < floor) & (f > 0)
     assert low.any()
-    np.testing.assert_allclose(back[0, low], ax[0, low] * hm[low] / floor, rtol=1e-6)
+    # 1e-8 as above: round-off of irfft/rfft and of the floor (measured 5e-13)
+    np.testing.assert_allclose(back[0, low], ax[0, low] * hm[low] / floor, rtol=1e-8)
     # complex spectra: the phase is removed too and the waveform comes back
     xc = correct_response(f[1:-1], np.fft.rfft(y)[1:-1], resp, water_level_dB=None)
     np.testing.assert_allclose(np.fft.irfft(np.r_[0, xc, 0], n), x, atol=1e-10)  # round-off
