@@ -101,8 +101,9 @@ def test_square_wave_counts_and_average_frequency():
     w = threshold_hits(x, fs=fs, threshold_V=0.5, hdt_s=50e-6)
     r = hit_features(x, w, fs=fs, threshold_V=0.5).iloc[0]
     assert r.counts == n_periods  # one positive crossing per period
-    # duration runs from the first to the last crossing: n·P - 1 samples
-    assert r.average_frequency_Hz == pytest.approx(n_periods / ((n_periods * period - 1) / fs))
+    # duration runs from the first to the last crossing: n·P - 1 samples (1e-13: one division)
+    assert r.average_frequency_Hz == pytest.approx(n_periods / ((n_periods * period - 1) / fs),
+                                                   rel=1e-13)
 
 
 def test_tone_on_a_bin_spectral_features():
@@ -125,6 +126,7 @@ def test_noise_rms_amplitude_dbae_and_ra():
     x = np.r_[np.tile([0.01, -0.01], 50), [0.5, -2.0, 0.3], np.zeros(50)]
     w = threshold_hits(x, fs=fs, threshold_V=0.1, hdt_s=5e-6, pretrigger_s=100e-6)
     r = hit_features(x, w, fs=fs, threshold_V=0.1, gain_dB=34.0).iloc[0]
+    # 1e-13 / 1e-12 dB: a mean of 100 squares and one log10, round-off only
     assert r.noise_rms_V == pytest.approx(0.01, rel=1e-13)
     assert r.amplitude_V == 2.0
     assert r.amplitude_dBAE == pytest.approx(20 * np.log10(2.0 / 1e-6) - 34.0, abs=1e-12)
