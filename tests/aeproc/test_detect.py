@@ -188,6 +188,7 @@ def test_float32_sample_at_the_step_below_the_stored_threshold_is_below():
 
 
 def test_threshold_in_dbae_uses_the_gain():
+    # 1e-6 V × 10^((40 + 20)/20): one power of ten, round-off only (1e-12)
     assert threshold_from_dBAE(40.0, gain_dB=20.0) == pytest.approx(1e-3, rel=1e-12)
     x = _spikes(50, [10, 30], values=[0.9e-3, 1.1e-3])
     w = threshold_hits(x, fs=1.0, threshold_dBAE=40.0, gain_dB=20.0, hdt_s=3)
@@ -257,7 +258,9 @@ def test_detect_uses_gain_for_dbae_and_roles():
     force.stats.channel = "FRC"
     cat = detect(Stream([hf, force]), threshold_dBAE=40.0, hdt_s=1e-5)  # 40 dB_AE + 40 dB = 10 mV
     assert cat.trace_id.tolist() == [hf.id]  # the force channel is not an AE channel
-    assert cat.amplitude_dBAE.iloc[0] == pytest.approx(20 * np.log10(0.02 / 1e-6) - 40, abs=1e-9)
+    # 1e-12 dB: one log10 of the same sample, round-off only (was an unexplained 1e-9)
+    assert cat.amplitude_dBAE.iloc[0] == pytest.approx(20 * np.log10(0.02 / 1e-6) - 40,
+                                                       abs=1e-12)
 
 
 def test_masked_gap_no_hit_spans_it_and_is_logged(caplog):
