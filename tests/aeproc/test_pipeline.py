@@ -103,4 +103,5 @@ def test_rms_envelope_matches_a_naive_loop(rng):
     naive = [np.sqrt(np.mean(x[i * 10 : (i + 1) * 10] ** 2)) for i in range(1000)]
     np.testing.assert_allclose(env.data, naive, rtol=1e-12)  # round-off of a 10-term sum
     assert env.stats.sampling_rate == 100.0
-    assert env.stats.starttime.timestamp == pytest.approx(0.0045)  # centre of window 0
+    # centre of window 0: samples 0..9 at 1 kHz -> 4.5 ms, exact in integer ns
+    assert env.stats.starttime.ns == 4_500_000
