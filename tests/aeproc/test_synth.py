@@ -130,9 +130,10 @@ def test_contact_force_directions_are_unit_and_orthogonal():
         p, n = sw.force_direction(structure, "collision")
         q, t = sw.force_direction(structure, "friction")
         assert p == q
-        assert np.linalg.norm(n) == pytest.approx(1.0, abs=1e-12)  # round-off
-        assert np.linalg.norm(t) == pytest.approx(1.0, abs=1e-12)
-        assert abs(n @ t) < 1e-12  # friction is tangential to the contact
+        # 1e-14: norms and a dot product of 3-vectors, round-off only
+        assert np.linalg.norm(n) == pytest.approx(1.0, abs=1e-14)
+        assert np.linalg.norm(t) == pytest.approx(1.0, abs=1e-14)
+        assert abs(n @ t) < 1e-14  # friction is tangential to the contact
 
 
 def test_onset_is_sample_exact_and_the_record_is_causal():
@@ -244,8 +245,9 @@ def test_event_times_follow_the_strain_scale():
     t = (src["strain"] * b.displacement_per_strain_m - s.start_displacement_m) / 3.3e-5
     np.testing.assert_allclose(src["time_s"], t, rtol=0, atol=1e-12)  # round-off of a division
     assert src["time_s"].between(0, 1.0).all()
-    # a break of threshold t drops the stress by t × the stress scale
-    np.testing.assert_allclose(src["stress_drop_Pa"], src["threshold"] * stress_scale_Pa(s))
+    # a break of threshold t drops the stress by t × the stress scale (1e-15: one product)
+    np.testing.assert_allclose(src["stress_drop_Pa"], src["threshold"] * stress_scale_Pa(s),
+                               rtol=1e-15)
 
 
 def test_same_seed_same_data_and_channels_are_independent():
@@ -302,7 +304,7 @@ def test_write_round_trips(tmp_path):
     np.testing.assert_array_equal(truth["onset_ns"], r.truth["onset_ns"])
     assert Scene.from_toml(tmp_path / "scene.toml") == s
     exp = Experiment.load(tmp_path / "experiment.toml")
-    assert exp.shear_area_m2 == pytest.approx(0.0225)
+    assert exp.shear_area_m2 == pytest.approx(0.15 * 0.15, rel=1e-15)  # the 15 cm square plane
     assert {c.role for c in exp.channels} == {"force", "lf", "hf"}
 
 
