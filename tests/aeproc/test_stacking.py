@@ -243,9 +243,11 @@ def test_coincidence_detects_events_at_jumps(rng):
     assert 30 <= c.n_coincident <= 33
     assert c.jump_fraction == 1.0
     # null: 30 windows of 2 x 5e-6 m over 300 s x 3.3e-5 m/s = 9.9e-3 m
+    # 1e-9: ns rounding of the times (≤ 0.5 ns in 300 s) and round-off (measured 3e-14)
     assert c.null_fraction == pytest.approx(30 * 1e-5 / 9.9e-3, rel=1e-9)
     assert c.p_value < 1e-20
-    assert c.p_value_sim == pytest.approx(1 / 1001)
+    # no simulated catalog reaches 33 coincidences: p = 1/(n_sim + 1), exactly
+    assert c.p_value_sim == pytest.approx(1 / 1001, rel=1e-15)
 
 
 def test_merged_intervals_union():
@@ -278,6 +280,7 @@ def test_hdf5_and_csv_round_trip(tmp_path, rng):
     csv = save_stacks([s1, s2], tmp_path / "st.csv")
     frame = pd.read_csv(csv)
     assert set(frame["stack"]) == {"hf_counts", "stress"}
+    # 1e-15: CSV text holds the floats' repr (17 significant digits), so ≤ 1 ulp
     np.testing.assert_allclose(frame.loc[frame["stack"] == "stress", "mean"], s2.mean, rtol=1e-15)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["st.csv", "st.h5"]  # no temp files
     with pytest.raises(ValueError, match="must be one of"):
