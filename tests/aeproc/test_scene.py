@@ -33,7 +33,7 @@ def test_preset_values_follow_sect_4_1(name):
     n_expected = 19_600 if "1mm" in name else 1_225  # Sect. 4.1 particle counts
     assert n_expected == s.bundle.N
     assert s.load.normal_stress_Pa == float(name.split("-")[2].removesuffix("kPa")) * 1e3
-    assert s.load.displacement_rate_m_per_s == pytest.approx(0.033e-3, rel=1e-12)
+    assert s.load.displacement_rate_m_per_s == pytest.approx(0.033e-3, rel=1e-15)  # 1 ulp
     assert (s.plane.length_m, s.plane.width_m) == (0.15, 0.15)
     assert (s.material.E_Pa, s.material.density_kg_m3, s.material.nu) == (63e9, 2500.0, 0.23)
     radius_mm = s.material.grain_radius_m * 1e3
@@ -72,7 +72,8 @@ def test_updated_returns_a_new_scene_and_leaves_the_old_one():
 
 def test_bundle_moments_match_weibull_closed_forms():
     b = preset("glass-4mm-60kPa").bundle  # m = 2, λ = 1
-    # ⟨t²⟩/2 = λ² Γ(2)/2 = 1/2 and ⟨t²⟩/(2⟨t⟩) = 1/(2 Γ(3/2)) = 1/√π for m = 2
+    # ⟨t²⟩/2 = λ² Γ(2)/2 = 1/2 and ⟨t²⟩/(2⟨t⟩) = 1/(2 Γ(3/2)) = 1/√π for m = 2; 1e-12:
+    # gamma functions in float64, round-off only (measured ≤ 1e-16)
     assert b.mean_energy == pytest.approx(0.5, rel=1e-12)
     assert b.residual_stress_per_fiber == pytest.approx(1 / math.sqrt(math.pi), rel=1e-12)
 
