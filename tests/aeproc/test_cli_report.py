@@ -40,7 +40,8 @@ def test_stack_command_writes_hdf5_and_csv(toml, tmp_path, capsys):
     csv = tmp_path / "s.csv"
     assert main(["stack", str(toml), "-o", str(csv), *FAST]) == 0
     frame = pd.read_csv(csv)
-    # same seed, same data: the CSV holds the HDF5 stacks' means
+    # same seed, same data: the CSV holds the HDF5 stacks' means (1e-12: two runs of the same
+    # computation, written as float text and as HDF5 floats; round-off only)
     sel = frame["stack"] == "hf_counts"
     np.testing.assert_allclose(frame.loc[sel, "mean"], stacks["hf_counts"].mean, rtol=1e-12)
     assert "stacks over" in capsys.readouterr().out
