@@ -253,7 +253,9 @@ def test_detected_received_energies_follow_the_attenuation_prediction():
         rows = truth[(truth["fiber_class"] == cls)]
         a = rows["amplitude_V"] / np.sqrt(rows["received_energy"] / s.reference_energy)
         # one template: amplitude = A √(E_rx / E_ref), so the 6 mV threshold is an energy one
-        assert np.ptp(a) <= 1e-9 * a.max()
+        # (1e-14: the truth amplitudes are one template scaled in float64, round-off only;
+        # measured 4e-16)
+        assert np.ptp(a) <= 1e-14 * a.max()
         e_thr = s.reference_energy * (6e-3 / a.iloc[0]) ** 2
         got = rows.loc[trig_ok[rows.index], "received_energy"].to_numpy()
         source = r.sources.loc[r.sources["fiber_class"] == cls, "source_energy"].to_numpy()
