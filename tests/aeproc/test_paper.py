@@ -195,9 +195,23 @@ def test_structure_figure_spectra_are_frf_times_force(rng):
     # every eigenfrequency up to f_max is on the grid (no missed peak)
     for e in d.eigenfrequencies_Hz.values():
         assert np.all(np.isin(e[e <= d.freqs_Hz[-1]], d.freqs_Hz))
-    # the drawn friction force is the first realisation; rms ≥ 0 everywhere
-    assert d.friction_N.size == round(paper.FRICTION["duration_s"] * paper.FRICTION["fs"])
-    assert np.all(d.friction_rms_spectrum[load] >= 0)
+    # the drawn friction force is the first realisation: its response spectrum is a direct
+    # solve of (K − ω²M + iωC) u = n times the DFT of friction_N (÷ fs, N·s), at a few bins
+    fs = paper.FRICTION["fs"]
+    assert d.friction_N.size == round(paper.FRICTION["duration_s"] * fs)
+    F = np.fft.rfft(d.friction_N, n=4096) / fs
+    s = structures.paper_tetrahedron(load)
+    n = d.direction
+    for k in (1, 20, 57, 98):
+        w = 2 * np.pi * d.friction_freqs_Hz[k]
+        dofs = [s.dof(d.particle, ax) for ax in "xyz"]
+        u = np.linalg.solve(s.K - w**2 * s.M + 1j * w * s.C, np.eye(s.n_dof)[:, dofs] @ n)
+        ref = (n @ u[dofs]) * F[k]
+        # 1e-9: round-off of a small complex solve and a 4096-point FFT
+        assert abs(d.friction_spectrum[load][k] - ref) <= 1e-9 * abs(ref)
+    # the rms over 3 realisations holds the first one's power: rms² ≥ |X₀|²/3 (1e-12 slack)
+    assert np.all(d.friction_rms_spectrum[load] ** 2 * 3 * (1 + 1e-12)
+                  >= np.abs(d.friction_spectrum[load]) ** 2)
 
 
 # ---------------------------------------------------------------- errors and CLI
