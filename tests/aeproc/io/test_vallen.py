@@ -187,6 +187,7 @@ def test_bearing_pridb_per_block_features(vallen_dir):
     hits = read_pridb_hits(vallen_dir / "bearing.pridb")
     assert len(hits) == 490
     assert np.all(np.diff(hits["onset_ns"].to_numpy()) == 10_000_000)  # 10 ms blocks
+    # 100 000 ticks of 0.1 µs: the tick -> s conversion's round-off only (1e-12)
     assert hits["duration_s"].max() == pytest.approx(0.01, rel=1e-12)
 
 
@@ -197,6 +198,7 @@ def test_other_vallen_contents(vallen_dir):
     para = read_pridb_parametric(vallen_dir / "bearing.pridb")
     raw_mV = _rows(vallen_dir / "bearing.pridb", 'SELECT d.PA0 * p.PA0_mV FROM ae_data d JOIN '
                    "ae_params p ON p.ID = d.ParamID WHERE d.SetType = 1 ORDER BY d.SetID")
+    # 1e-12 here and below: the same unit conversion in another order, round-off only
     np.testing.assert_allclose(para["pa0_V"], np.array(raw_mV)[:, 0] * 1e-3, rtol=1e-12)
     trf = read_trfdb(vallen_dir / "sample.trfdb")
     raw = _rows(vallen_dir / "sample.trfdb", "SELECT TRAI, FFT_CoG, CTP FROM trf_data "
@@ -208,7 +210,7 @@ def test_other_vallen_contents(vallen_dir):
     assert sorted(setup) == [1, 2, 3, 4]
     ch = setup[1]
     assert ch["threshold_dBAE"] == 40
-    assert ch["ddt_s"] == pytest.approx(250e-6, rel=1e-12)
+    assert ch["ddt_s"] == pytest.approx(250e-6, rel=1e-12)  # µs -> s, round-off only
     assert ch["pretrigger_samples"] == 500
     assert ch["calc_gain_dB"] == 34
     assert ch["tr_sampling_rate_Hz"] == pytest.approx(5e6, rel=1e-12)  # TR Clock = 2e-7 s
