@@ -238,8 +238,12 @@ def test_readme_python_blocks_run_in_order(tmp_path):
                  "recording.h5", "stacks.h5"):
         assert (tmp_path / name).is_file(), name
     r = json.loads((tmp_path / "readme_check.json").read_text())
-    # the comment "≈ 48.9, 48.9, 50.7 kHz" on paper_tetrahedron(45e3): to its 3 digits
-    assert [round(f, 1) for f in r["tetra_kHz"]] == [48.9, 48.9, 50.7]
+    # the README's comment on s.modes() ("≈ 48.9, 48.9, 50.7 kHz"), read from the README
+    # itself so that the text, not a copy of it here, is what is checked: to its digits
+    stated = re.search(r"s\.modes\(\)\.frequencies_Hz\s+#\s*≈\s*([\d., ]+?)\s*kHz", readme)
+    assert stated, "README no longer states the tetrahedron's frequencies"
+    quoted = [float(v) for v in stated.group(1).split(",")]
+    assert [round(f, 1) for f in r["tetra_kHz"]] == quoted
     assert r["skipped"] == {}  # the sample has every channel: nothing is skipped
 
 
