@@ -110,7 +110,7 @@ def test_sawtooth_recall_precision_sizes_and_phases(seed):
     # duration = ramp + 1 samples (10–90 % of a linear ramp) for the clear drops, ± 2 samples
     dur = jumps.duration_s.to_numpy()[j] * FS
     assert np.all(np.abs(dur[big] - (np.array(ramps)[k][big] + 1)) <= 2)
-    # displacement = rate × time; time = onset / fs
+    # displacement = rate × time; time = onset / fs (1e-15: one product, round-off only)
     np.testing.assert_allclose(jumps.displacement_m, jumps.time_s * 3.3e-5, rtol=1e-15)
 
 
@@ -183,6 +183,7 @@ def test_shear_stress_from_volts_and_newtons():
     tr = _trace(v, unit="V", calibration={"calibration_N_per_V": 200.0})
     before = tr.copy()
     st = shear_stress(tr, area_m2=0.0225)
+    # 1e-15 here and below: a product and a division per sample, round-off only
     np.testing.assert_allclose(st.data, v * 200.0 / 0.0225, rtol=1e-15)
     assert st.stats.aeproc.unit == "Pa"
     assert "shear_stress" in st.stats.processing[-1]
