@@ -130,7 +130,7 @@ def test_noise_rms_amplitude_dbae_and_ra():
     assert r.noise_rms_V == pytest.approx(0.01, rel=1e-13)
     assert r.amplitude_V == 2.0
     assert r.amplitude_dBAE == pytest.approx(20 * np.log10(2.0 / 1e-6) - 34.0, abs=1e-12)
-    assert r.ra_s_per_V == pytest.approx(1e-6 / 2.0, rel=1e-13)
+    assert r.ra_s_per_V == pytest.approx(1e-6 / 2.0, rel=1e-13)  # one division: round-off
 
 
 def test_float32_input_gives_the_float64_result_of_its_values(rng):
