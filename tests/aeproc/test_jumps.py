@@ -197,6 +197,7 @@ def test_shear_stress_from_volts_and_newtons():
 
 def test_displacement_axis():
     tr = _trace(np.zeros(5))
+    # 1e-15: sample / fs × rate, round-off only
     np.testing.assert_allclose(displacement_m(tr, displacement_rate_m_per_s=3.2e-5),
                                np.arange(5) / FS * 3.2e-5, rtol=1e-15)
 
