@@ -155,6 +155,7 @@ def test_average_spectrum_recovers_known_resonances(rng):
 def test_power_average_is_rms():
     a = np.array([[3.0, 0.0], [4.0, 1.0]])
     avg = average_spectrum([0.0, 1.0], a, average="power", quantiles=())
+    # √(mean of squares) by hand; 1e-15: two squares, a mean and a sqrt, round-off only
     np.testing.assert_allclose(avg.mean, [np.sqrt(12.5), np.sqrt(0.5)], rtol=1e-15)
 
 
