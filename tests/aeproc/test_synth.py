@@ -162,6 +162,7 @@ def test_amplitude_scales_with_root_energy_and_spreading():
     # 1e-6: float32 samples of the same template scaled by √4 and √g
     assert a4 / a1 == pytest.approx(2.0, rel=1e-6)
     assert ao / a1 == pytest.approx(math.sqrt(g), rel=1e-6)
+    # Eq. 12 and E_rx = g E0 written out; 1e-12: round-off of squares and a division
     assert off.truth["spreading_factor"].iloc[0] == pytest.approx(g, rel=1e-12)
     assert off.truth["received_energy"].iloc[0] == pytest.approx(g * 1.0, rel=1e-12)
 
