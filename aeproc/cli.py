@@ -180,6 +180,8 @@ def _add_process_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--bins", type=int, default=40, help="bins of the activity stacks (40)")
     g.add_argument("--n-boot", type=int, default=1000, help="bootstrap resamples (1000)")
     g.add_argument("--n-null", type=int, default=1000, help="null-stack realisations (1000)")
+    g.add_argument("--gof-boot", type=int, default=200,
+                   help="bootstrap refits of the power-law goodness-of-fit p-value (200; 0 skips)")
     g.add_argument("--null-exclusion", type=float, default=0.0,
                    help="keep null epochs this far from real jumps, s or m (0)")
     g.add_argument("--seed", type=int, default=None, help="random seed (bootstrap, nulls)")
@@ -193,6 +195,7 @@ def _process_kwargs(args: argparse.Namespace) -> dict:
             "min_drop_Pa": args.min_drop_Pa, "align": args.align, "stack_before": args.before,
             "stack_after": args.after, "bins": args.bins, "n_boot": args.n_boot,
             "n_null": args.n_null, "null_exclusion": args.null_exclusion, "rng": args.seed,
+            "gof_boot": args.gof_boot,
             "progress": args.progress}
 
 

@@ -255,6 +255,7 @@ def process(
     n_null: int = 1000,
     null_exclusion: float = 0.0,
     coincidence_tolerance_m: float = 5e-6,
+    gof_boot: int = 200,
     steps: Collection[str] | None = None,
     rng: np.random.Generator | int | None = None,
     progress: bool = False,
@@ -306,6 +307,11 @@ def process(
         See :func:`aeproc.stacking.stack`.
     coincidence_tolerance_m : float
         Displacement tolerance of the coincidence statistic (paper: 0.005 mm).
+    gof_boot : int
+        Bootstrap samples of the power-law goodness-of-fit p-value
+        (:func:`aeproc.stats.fit_power_law`; its standard error is about
+        √(p(1−p)/gof_boot), ±0.035 at the default 200; 0 skips it). The x_min scan stays
+        exact; a 1 400-event catalog takes about 3 s at 200.
     steps : collection of str, optional
         Subset of ``("detect", "spectra", "jumps", "stacks", "stats")`` to run
         (default all; later steps need earlier ones).
@@ -323,6 +329,7 @@ def process(
         choice("step", s, STEPS)
     positive("min_drop_Pa", min_drop_Pa)
     positive_int("bins", bins)
+    positive_int("gof_boot", gof_boot, minimum=0)
     rng = np.random.default_rng(rng)
     settings = {k: v for k, v in locals().items()
                 if k not in ("source", "rng", "progress", "s")}
@@ -370,7 +377,7 @@ def process(
                 tolerance_m=coincidence_tolerance_m, rng=rng)
         done("stacks")
     if "stats" in steps:
-        _stats(res)
+        _stats(res, gof_boot=gof_boot, rng=rng)
         done("stats")
     if bar is not None:
         bar.close()
@@ -558,7 +565,7 @@ def _stacks(res: Results, by_role, *, rate, align, before, after, bins, precurso
                                           span=res.spans_ns["lf"], rng=rng)
 
 
-def _stats(res: Results) -> None:
+def _stats(res: Results, *, gof_boot: int, rng: np.random.Generator) -> None:
     for role in ROLES:
         key = f"stats:{role}"
         cat = res.catalogs.get(role)
@@ -569,20 +576,23 @@ def _stats(res: Results) -> None:
             res.skipped[key] = f"{role.upper()} catalog has no signal_strength_Vs column"
             continue
         with _step(res, key):
-            res.stats[role] = energy_statistics(cat["signal_strength_Vs"].to_numpy(float))
+            res.stats[role] = energy_statistics(cat["signal_strength_Vs"].to_numpy(float),
+                                                n_boot=gof_boot, rng=rng)
 
 
-def energy_statistics(energies_Vs: np.ndarray, *, min_tail: int = 50) -> dict[str, Any]:
+def energy_statistics(energies_Vs: np.ndarray, *, min_tail: int = 50, n_boot: int = 0,
+                      rng: np.random.Generator | None = None) -> dict[str, Any]:
     """Power-law fit of event energies (:func:`aeproc.stats.fit_power_law`), for the report.
 
     ``x_min`` is chosen by the KS distance with at least ``min(min_tail, n // 2)`` events in
-    the tail (so small catalogs still get a fit, with a larger standard error).
+    the tail (so small catalogs still get a fit, with a larger standard error); ``n_boot``
+    bootstrap refits (with ``rng``) give the goodness-of-fit p-value.
 
     Returns
     -------
     dict
         ``n``, ``alpha``, ``alpha_se``, ``xmin`` (V·s), ``n_tail``, ``ks_D``, ``p_value``
-        (NaN: no bootstrap) and ``fit`` (the :class:`aeproc.stats.PowerLawFit`).
+        (NaN when ``n_boot = 0``) and ``fit`` (the :class:`aeproc.stats.PowerLawFit`).
     """
     from aeproc import stats
 
@@ -590,7 +600,8 @@ def energy_statistics(energies_Vs: np.ndarray, *, min_tail: int = 50) -> dict[st
     x = x[np.isfinite(x) & (x > 0)]
     if x.size < 10:
         raise AeprocError(f"{x.size} positive energies: need ≥ 10 for a power-law fit")
-    fit = stats.fit_power_law(x, min_tail=max(5, min(min_tail, x.size // 2)))
+    fit = stats.fit_power_law(x, min_tail=max(5, min(min_tail, x.size // 2)), n_boot=n_boot,
+                              rng=rng)
     return {"n": int(x.size), "alpha": fit.alpha, "alpha_se": fit.alpha_se, "xmin": fit.xmin,
             "n_tail": fit.n_tail, "ks_D": fit.ks_D, "p_value": fit.p_value, "fit": fit}
 

@@ -105,3 +105,19 @@ def test_rms_envelope_matches_a_naive_loop(rng):
     assert env.stats.sampling_rate == 100.0
     # centre of window 0: samples 0..9 at 1 kHz -> 4.5 ms, exact in integer ns
     assert env.stats.starttime.ns == 4_500_000
+
+
+def test_energy_statistics_bootstrap_p_value_is_set_by_gof_boot():
+    # The goodness-of-fit p-value is the fraction of bootstrap refits whose KS distance
+    # reaches the data's: with gof_boot = 40 it must be a multiple of 1/40; with 0, NaN.
+    from aeproc.pipeline import energy_statistics
+
+    x = 1e-7 * (1 + np.random.default_rng(2).pareto(1.5, 400))  # a true power law, α = 2.5
+    off = energy_statistics(x)
+    assert np.isnan(off["p_value"])
+    on = energy_statistics(x, n_boot=40, rng=np.random.default_rng(3))
+    assert on["p_value"] * 40 == pytest.approx(round(on["p_value"] * 40), abs=1e-9)
+    # the sample is a power law: p < 0.05 has probability 0.05 (a fixed seed: deterministic)
+    assert on["p_value"] > 0.05
+    # α within 3 standard errors of the truth 2.5 (the MLE's SE, stated by the fit itself)
+    assert abs(on["alpha"] - 2.5) < 3 * on["alpha_se"]
