@@ -271,12 +271,18 @@ def _fft_lengths(structure, n: int, fs: float, wraparound: str, input_dof, outpu
 
 
 def _fft_response(structure, spectrum_fn, *, n, fs, input_dof, output_dof, quantity,
-                  n_modes, wraparound, tol):
+                  n_modes, wraparound, ringdown_tol):
+    """First ``n`` samples of irfft(spectrum · FRF) on a grid padded past the ring-down.
+
+    ``spectrum_fn(N, f)`` gives the force's Fourier transform (N·s) on the rfft grid of
+    length ``N``; the product with the FRF is the response's transform, ×fs for the DFT.
+    """
+    tol = positive("ringdown_tol", ringdown_tol)
     N = _fft_lengths(structure, n, fs, wraparound, input_dof, output_dof, tol)
     f = np.fft.rfftfreq(N, d=1.0 / fs)
     H = frf(structure, f, input_dof=input_dof, output_dof=output_dof,
             kind=_KIND_OF[quantity], n_modes=n_modes)
-    return spectrum_fn(N, f) * H, N
+    return np.fft.irfft(spectrum_fn(N, f) * H * fs, n=N)[:n]
 
 
 def respond(
@@ -343,10 +349,9 @@ def respond(
     def spec(N, f):
         return np.fft.rfft(x, n=N) / fs
 
-    Y, N = _fft_response(structure, spec, n=n, fs=fs, input_dof=input_dof,
+    return _fft_response(structure, spec, n=n, fs=fs, input_dof=input_dof,
                          output_dof=output_dof, quantity=quantity, n_modes=n_modes,
-                         wraparound=wraparound, tol=positive("ringdown_tol", ringdown_tol))
-    return np.fft.irfft(Y * fs, n=N)[:n]
+                         wraparound=wraparound, ringdown_tol=ringdown_tol)
 
 
 def half_sine_response(
@@ -395,10 +400,9 @@ def half_sine_response(
     def spec(N, f):
         return half_sine_spectrum(f, duration_s=T, peak_force_N=F0)
 
-    Y, N = _fft_response(structure, spec, n=n, fs=fs, input_dof=input_dof,
+    return _fft_response(structure, spec, n=n, fs=fs, input_dof=input_dof,
                          output_dof=output_dof, quantity=quantity, n_modes=n_modes,
-                         wraparound=wraparound, tol=positive("ringdown_tol", ringdown_tol))
-    return np.fft.irfft(Y * fs, n=N)[:n]
+                         wraparound=wraparound, ringdown_tol=ringdown_tol)
 
 
 def impulse_response(
