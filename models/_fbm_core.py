@@ -22,6 +22,7 @@ EVENT_DTYPE = np.dtype([
 ])
 
 _GOLDEN = np.uint64(0x9E3779B97F4A7C15)
+_GOLDEN2 = np.uint64(2 * 0x9E3779B97F4A7C15 % 2**64)  # 2·golden modulo 2⁶⁴
 _M1, _M2 = np.uint64(0xBF58476D1CE4E5B9), np.uint64(0x94D049BB133111EB)
 _S30, _S27, _S31, _S11 = (np.uint64(s) for s in (30, 27, 31, 11))
 
@@ -37,6 +38,19 @@ def _mix(z: np.ndarray) -> np.ndarray:
     z = (z ^ (z >> _S30)) * _M1
     z = (z ^ (z >> _S27)) * _M2
     return z ^ (z >> _S31)
+
+
+def _mix_inplace(z: np.ndarray) -> np.ndarray:
+    """:func:`_mix` overwriting ``z`` (one temporary instead of six; same values)."""
+    t = z >> _S30
+    z ^= t
+    z *= _M1
+    np.right_shift(z, _S27, out=t)
+    z ^= t
+    z *= _M2
+    np.right_shift(z, _S31, out=t)
+    z ^= t
+    return z
 
 
 class _Thresholds:
@@ -76,14 +90,39 @@ class _Thresholds:
                 raise ValueError(f"thresholds callable returned shape {t.shape}, "
                                  f"expected {fiber.shape}")
         else:
-            h = _mix(self.fiber_key[fiber] + (k.astype(np.uint64) + np.uint64(1)) * _GOLDEN)
-            u = ((h >> _S11).astype(np.float64) + 0.5) * 2.0**-53  # in (0, 1)
-            return self.lam * (-np.log(u)) ** (1.0 / self.m)
+            return self._weibull(_mix(self.fiber_key[fiber]
+                                      + (k.astype(np.uint64) + np.uint64(1)) * _GOLDEN))
         if t.size and not (np.all(np.isfinite(t)) and t.min() > 0):
             bad = int(np.flatnonzero(~(np.isfinite(t) & (t > 0)))[0])
             raise ValueError(f"thresholds must be finite and > 0, got {float(t[bad])!r} for fiber "
                              f"{int(fiber[bad])}, draw {int(k[bad])}")
         return t
+
+    def counters(self) -> np.ndarray | None:
+        """Hash input of every fiber's draw k = 1 (``fiber_key + 2·golden``), for
+        :meth:`draw_next`; None unless the thresholds are hashed."""
+        if self.table is not None or self.func is not None:
+            return None
+        return self.fiber_key + _GOLDEN2
+
+    def draw_next(self, ctr: np.ndarray, fiber: np.ndarray) -> np.ndarray:
+        """The next thresholds of ``fiber`` (distinct), advancing their ``ctr`` entries in
+        place: ``self(fiber, k)`` for each fiber's next k, without gathering k."""
+        z = ctr[fiber]
+        ctr[fiber] = z + _GOLDEN
+        return self._weibull(_mix_inplace(z))
+
+    def _weibull(self, h: np.ndarray) -> np.ndarray:
+        """Weibull(m, λ) variates from 64-bit hashes ``h`` (overwritten): the top 53 bits as
+        a uniform in (0, 1), then ``λ (−ln u)^(1/m)``; in place, one new array."""
+        h >>= _S11
+        u = np.add(h, 0.5)  # h < 2⁵³ converts exactly, as with h.astype(float) + 0.5
+        u *= 2.0**-53  # in (0, 1)
+        np.log(u, out=u)
+        np.negative(u, out=u)
+        u **= 1.0 / self.m  # numpy's scalar fast path: sqrt for m = 2, as `x ** 0.5`
+        u *= self.lam
+        return u
 
 
 @dataclass(frozen=True, eq=False)

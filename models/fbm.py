@@ -113,6 +113,7 @@ class _Bundle:
         self.reset = np.zeros(p.N)
         self.k = np.zeros(p.N, dtype=np.int64)
         self.thr = draws(np.arange(p.N, dtype=np.int64), self.k)
+        self.ctr = draws.counters()  # hashed thresholds: next draw's hash input, not k
         # At most ~64 failures of one fiber per chunk keeps the per-chunk rounds few.
         self.target = int(min(chunk_events, 64 * p.N))
         self.rho: tuple | None = None  # classification window hint (_fbm_rank.Hint)
@@ -128,6 +129,14 @@ class _Bundle:
                                               strict=False, rho=self.rho)
         return strong
 
+    def _draw(self, fiber: np.ndarray) -> np.ndarray:
+        """Next thresholds of distinct fibers (advancing their draw counters)."""
+        if self.ctr is not None:
+            return self.draws.draw_next(self.ctr, fiber)
+        kk = self.k[fiber] + 1
+        self.k[fiber] = kk
+        return self.draws(fiber, kk)
+
     def chunks(self) -> Iterator[_Chunk]:
         p, eps = self.p, 0.0
         frac = min(self.target / p.N, 0.5)
@@ -142,9 +151,8 @@ class _Bundle:
             while cand.size:
                 t = self.thr[cand]
                 s = self.reset[cand] + t
-                kk = self.k[cand] + 1
-                new = self.draws(cand, kk)
-                self.k[cand], self.thr[cand], self.reset[cand] = kk, new, s
+                new = self._draw(cand)
+                self.thr[cand], self.reset[cand] = new, s
                 parts.append((s, cand, t, new))
                 keep = below(s + new, hi)
                 cand = cand[keep]
