@@ -146,17 +146,18 @@ class _Bundle:
             hi = p.eps_max if last else eps + width
             below = np.less_equal if last else np.less
             thr0 = self.thr.copy()
-            cand = np.flatnonzero(below(self.reset + self.thr, hi))
-            parts, rnd = [], 0
-            while cand.size:
-                t = self.thr[cand]
-                s = self.reset[cand] + t
+            nxt = self.reset + self.thr  # each fiber's next failure strain
+            cand = np.flatnonzero(below(nxt, hi))
+            s, t = nxt[cand], self.thr[cand]
+            del nxt
+            parts = []
+            while cand.size:  # round r breaks the fibers failing r + 1 times in the chunk
                 new = self._draw(cand)
                 self.thr[cand], self.reset[cand] = new, s
                 parts.append((s, cand, t, new))
-                keep = below(s + new, hi)
-                cand = cand[keep]
-                rnd += 1
+                cand = cand[below(s + new, hi)]
+                t = self.thr[cand]
+                s = self.reset[cand] + t
             n = sum(x[0].size for x in parts)
             if n:
                 s, fib, t, new = (np.concatenate(x) for x in zip(*parts, strict=True))
