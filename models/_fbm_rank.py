@@ -92,7 +92,7 @@ def prefix_dominance(
         is0 = half == 0
         cs = np.cumsum(np.where(is0, w, 0))
         hit = (~is0) & (qi >= 0)
-        out[qi[hit]] += (cs[ends][gid] - cs)[hit]
+        out[np.compress(hit, qi)] += np.compress(hit, cs[ends][gid] - cs)
         # Stable partition of every block into its left (bit 0) and right (bit 1) halves.
         c0 = np.cumsum(is0)
         c0_before = (c0 - is0)[starts]
@@ -157,9 +157,10 @@ def _largest(x: np.ndarray, r: int) -> float:
 
 def _band(x0: np.ndarray, floor: float, ceil: float) -> tuple[np.ndarray, int]:
     """Values of ``x0`` in ``(floor, ceil]`` and the number above ``ceil``."""
+    # np.compress, not x[mask]: 2-3x faster at these densities (numpy 2.4), same values.
     if ceil < np.inf:
-        return x0[(x0 > floor) & (x0 <= ceil)], int(np.count_nonzero(x0 > ceil))
-    return x0[x0 > floor], 0
+        return np.compress((x0 > floor) & (x0 <= ceil), x0), int(np.count_nonzero(x0 > ceil))
+    return np.compress(x0 > floor, x0), 0
 
 
 def _window(x0: np.ndarray, c: int, up: int, down: int, floor: float,
@@ -224,7 +225,7 @@ def _last_values(fiber: np.ndarray, value: np.ndarray) -> tuple[np.ndarray, np.n
     last = np.empty(n, dtype=bool)
     last[-1:] = True
     np.not_equal(f[1:], f[:-1], out=last[:-1])
-    return f[last], value[j[last]]
+    return np.compress(last, f), value[np.compress(last, j)]
 
 
 def classify_chunk(
@@ -343,7 +344,7 @@ def classify(
 
     # Exact: count_k = (count beating z_hi) + (window values beating y_k), which holds for
     # z_lo < y_k < z_hi because a value beats y_k and not z_hi only inside the window.
-    win0 = np.sort(pool[in_window(pool)])
+    win0 = np.sort(np.compress(in_window(pool), pool))
     y = query[amb]
     side = "right" if strict else "left"
     count = a_hi[amb] + (win0.size - np.searchsorted(win0, y, side=side))

@@ -155,7 +155,7 @@ class _Bundle:
                 new = self._draw(cand)
                 self.thr[cand], self.reset[cand] = new, s
                 parts.append((s, cand, t, new))
-                cand = cand[below(s + new, hi)]
+                cand = np.compress(below(s + new, hi), cand)  # faster than cand[mask]
                 t = self.thr[cand]
                 s = self.reset[cand] + t
             n = sum(x[0].size for x in parts)
