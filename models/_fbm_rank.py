@@ -245,13 +245,13 @@ def classify_chunk(
     far from steady state (early strain) most queries would fall inside it. Each half
     then starts from the exact values current at its start (``x0`` with the first half's
     last insertions), which costs O(N) and so pays only while the window's points
-    outnumber about N/32. ``fiber`` is the fiber of each event; the hint ``rho`` and the
+    outnumber about N/16. ``fiber`` is the fiber of each event; the hint ``rho`` and the
     returned one refer to the whole chunk.
     """
     n, k = x0.size, query.size
     if rho is None and k >= MIN_SPLIT:
         rho = _drift_radius(x0, x_in, x_out, c=c, strict=strict)
-    if rho is not None and k >= MIN_SPLIT and k * sum(_hint(rho)[:2]) > n * n / 32:
+    if rho is not None and k >= MIN_SPLIT and k * sum(_hint(rho)[:2]) > n * n / 16:
         h = k // 2
         hint = _hint(rho)
         s1, r1 = classify_chunk(x0, query[:h], x_in[:h], x_out[:h], fiber[:h], c=c,
