@@ -99,47 +99,39 @@ def _div_round(num: Any, den: int, rounding: _Rounding) -> Any:
     return q + up
 
 
+def _scale(x: Any, num: int, den: int, rounding: _Rounding, what: str) -> Any:
+    """``x * num / den`` rounded to an integer, exactly (int, or int64 array for arrays)."""
+    if np.ndim(x) == 0:
+        return int(_div_round(int(x) * num, den, rounding))
+    a = np.asarray(x)
+    if a.dtype.kind not in "iu":
+        raise AeprocError(f"{what} must be integers, got dtype {a.dtype}")
+    a = a.astype(np.int64)
+    if num < 2**31 and den < 2**31:
+        # x = h*den + r, so x*num/den = h*num + r*num/den with r*num < 2**62: no overflow
+        h, r = np.divmod(a, den)
+        return h * num + _div_round(r * num, den, rounding)
+    # huge numerator or denominator: exact Python integers (slower, rare)
+    out = [int(_div_round(int(v) * num, den, rounding)) for v in a.ravel()]
+    return np.asarray(out, dtype=np.int64).reshape(a.shape)
+
+
 def samples_to_ns(n_samples: Any, fs: float, *, rounding: _Rounding = "nearest") -> Any:
     """Return ``n_samples * 1e9 / fs`` as integer nanoseconds (int or int64 array).
 
     Exact integer arithmetic on the binary value of ``fs``; ``rounding`` says how a
     result that is not a whole nanosecond is rounded (``"nearest"``: half to even).
     """
-    rate = _rate(fs)
-    p, q = rate.numerator, rate.denominator  # fs = p / q exactly
-    scalar = np.ndim(n_samples) == 0
-    if scalar:
-        k = int(n_samples)
-        return int(_div_round(k * NS_PER_S * q, p, rounding))
-    k = np.asarray(n_samples)
-    if k.dtype.kind not in "iu":
-        raise AeprocError(f"sample indices must be integers, got dtype {k.dtype}")
-    k = k.astype(np.int64)
-    if q == 1 and p < 2**31:
-        # k = a*p + b, so k*1e9/p = a*1e9 + b*1e9/p with b*1e9 < 2**61: no int64 overflow
-        a, b = np.divmod(k, p)
-        return a * NS_PER_S + _div_round(b * NS_PER_S, p, rounding)
-    # non-integer or huge rate: exact Python integers (slower, rare)
-    out = [int(_div_round(int(x) * NS_PER_S * q, p, rounding)) for x in k.ravel()]
-    return np.asarray(out, dtype=np.int64).reshape(k.shape)
+    rate = _rate(fs)  # fs = p / q exactly
+    return _scale(n_samples, NS_PER_S * rate.denominator, rate.numerator, rounding,
+                  "sample indices")
 
 
 def ns_to_samples(duration_ns: Any, fs: float, *, rounding: _Rounding = "nearest") -> Any:
     """Return ``duration_ns * fs / 1e9`` as a whole number of samples (int or int64 array)."""
     rate = _rate(fs)
-    p, q = rate.numerator, rate.denominator
-    if np.ndim(duration_ns) == 0:
-        return int(_div_round(int(duration_ns) * p, NS_PER_S * q, rounding))
-    d = np.asarray(duration_ns)
-    if d.dtype.kind not in "iu":
-        raise AeprocError(f"durations in ns must be integers, got dtype {d.dtype}")
-    d = d.astype(np.int64)
-    if q == 1 and p < 2**31:
-        # d = a*1e9 + b, so d*p/1e9 = a*p + b*p/1e9 with b*p < 2**61: no int64 overflow
-        a, b = np.divmod(d, NS_PER_S)
-        return a * p + _div_round(b * p, NS_PER_S, rounding)
-    out = [int(_div_round(int(x) * p, NS_PER_S * q, rounding)) for x in d.ravel()]
-    return np.asarray(out, dtype=np.int64).reshape(d.shape)
+    return _scale(duration_ns, rate.numerator, NS_PER_S * rate.denominator, rounding,
+                  "durations in ns")
 
 
 def onset_ns_from(start_ns: int, sample_index: Any, *, fs: float) -> Any:
