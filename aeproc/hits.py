@@ -49,6 +49,7 @@ from aeproc.chunking import (
     source_length,
 )
 from aeproc.errors import AeprocError
+from models._checks import positive
 
 _I64 = np.int64
 
@@ -170,13 +171,7 @@ def seconds_to_samples(
 
 def check_fs(fs: Any) -> float:
     """Return ``fs`` as a float, or raise unless finite and > 0."""
-    try:
-        v = float(fs)
-    except (TypeError, ValueError):
-        raise AeprocError(f"fs must be a number (Hz), got {fs!r}") from None
-    if not (math.isfinite(v) and v > 0):
-        raise AeprocError(f"fs must be finite and > 0 Hz, got {fs!r}")
-    return v
+    return positive("fs", fs, unit="Hz", error=AeprocError)
 
 
 def crossing_mask(block: np.ndarray, threshold_V: float) -> np.ndarray:

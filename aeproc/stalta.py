@@ -40,6 +40,7 @@ from aeproc.chunking import (
     source_length,
 )
 from aeproc.errors import AeprocError
+from models._checks import positive
 
 StaLtaMethod = Literal["recursive", "classic"]
 _METHODS = ("recursive", "classic")
@@ -186,15 +187,8 @@ def characteristic(
 
 def check_on_off(thr_on: Any, thr_off: Any) -> tuple[float, float]:
     """Validate trigger thresholds: finite, > 0, ``thr_off ≤ thr_on``."""
-    vals = []
-    for nm, v in (("thr_on", thr_on), ("thr_off", thr_off)):
-        try:
-            f = float(v)
-        except (TypeError, ValueError):
-            raise AeprocError(f"{nm} must be a number, got {v!r}") from None
-        if not (math.isfinite(f) and f > 0):
-            raise AeprocError(f"{nm} must be finite and > 0, got {v!r}")
-        vals.append(f)
+    vals = [positive(nm, v, error=AeprocError) for nm, v in (("thr_on", thr_on),
+                                                              ("thr_off", thr_off))]
     if vals[1] > vals[0]:
         raise AeprocError(f"thr_off must be ≤ thr_on, got thr_off={thr_off!r} > thr_on={thr_on!r}")
     return vals[0], vals[1]

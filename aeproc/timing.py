@@ -38,6 +38,7 @@ from typing import TYPE_CHECKING, Any, Literal
 import numpy as np
 
 from aeproc.errors import AeprocError
+from models._checks import positive
 
 if TYPE_CHECKING:  # pragma: no cover
     from obspy import Trace
@@ -59,13 +60,7 @@ _Rounding = Literal["nearest", "floor", "ceil"]
 
 def _rate(fs: Any) -> Fraction:
     """The exact rational value of a sampling rate (Hz), validated."""
-    try:
-        f = float(fs)
-    except (TypeError, ValueError):
-        raise AeprocError(f"fs must be a number of Hz, got {fs!r}") from None
-    if not (np.isfinite(f) and f > 0):
-        raise AeprocError(f"fs must be finite and > 0 Hz, got {fs!r}")
-    return Fraction(f)
+    return Fraction(positive("fs", fs, unit="Hz", error=AeprocError))
 
 
 def period_ns(fs: float) -> Fraction:

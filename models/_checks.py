@@ -23,26 +23,33 @@ def number(name: str, value: Any) -> float:
     return float(value)
 
 
-def positive(name: str, value: Any, *, allow_zero: bool = False) -> float:
+def positive(
+    name: str, value: Any, *, allow_zero: bool = False, unit: str = "",
+    error: type[ValueError] = ValueError,
+) -> float:
     """Return ``value`` as a float, or raise if it is not finite and > 0 (or ≥ 0).
 
     Parameters
     ----------
     name : str
-        Parameter name used in the message.
+        Parameter name used in the message (a file or trace may be part of it).
     value : float
         The value to check.
     allow_zero : bool
         Accept 0 as well.
+    unit : str
+        Unit put after the bound in the message (``"fs must be finite and > 0 Hz"``).
+    error : ValueError subclass
+        The exception raised (``aeproc`` passes :class:`aeproc.errors.AeprocError`).
     """
     try:
         v = float(value)
     except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a number, got {value!r}") from None
+        raise error(f"{name} must be a number, got {value!r}") from None
     ok = np.isfinite(v) and (v >= 0 if allow_zero else v > 0)
     if not ok:
-        bound = "≥ 0" if allow_zero else "> 0"
-        raise ValueError(f"{name} must be finite and {bound}, got {value!r}")
+        bound = ("≥ 0" if allow_zero else "> 0") + (f" {unit}" if unit else "")
+        raise error(f"{name} must be finite and {bound}, got {value!r}")
     return v
 
 

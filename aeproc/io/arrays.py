@@ -21,6 +21,7 @@ import numpy as np
 from aeproc._util import atomic_path
 from aeproc.errors import AeprocError, FormatError
 from aeproc.io._common import aeproc_meta, common_sampling_rate, existing_file, finalize
+from models._checks import positive
 
 if TYPE_CHECKING:  # pragma: no cover
     from obspy import Stream, UTCDateTime
@@ -33,14 +34,7 @@ def _rate(sampling_rate_Hz: Any, path: Any) -> float:
         raise AeprocError(f"{path}: sampling_rate_Hz is required for CSV/.npy files (they do "
                           "not store a rate); pass sampling_rate_Hz=... or set it in the "
                           "experiment file")
-    try:
-        fs = float(sampling_rate_Hz)
-    except (TypeError, ValueError):
-        fs = float("nan")
-    if not (np.isfinite(fs) and fs > 0):
-        raise AeprocError(f"{path}: sampling_rate_Hz must be finite and > 0 Hz, "
-                          f"got {sampling_rate_Hz!r}")
-    return fs
+    return positive(f"{path}: sampling_rate_Hz", sampling_rate_Hz, unit="Hz", error=AeprocError)
 
 
 def _stream(columns: list[np.ndarray], names: list[str], *, fs: float, starttime: Any,
