@@ -10,7 +10,9 @@ Tables (markdown, returned by :func:`main` and printed):
    of a run at N = 10⁷;
 4. the fixed-step rate form against the exact simulation on the same thresholds: stress
    and energy-release-rate errors versus run time;
-5. the renewal solver's ``step`` knob: error against a 16× finer solve versus time.
+5. the renewal solver's ``step`` knob: error against a 16× finer solve versus time;
+6. the one-off cost of the compiled kernels in a fresh process: loading them from numba's
+   cache, and compiling them when there is no cache.
 
 Usage: ``.venv/bin/python benchmarks/bench_fbm.py [--quick]``.
 """
@@ -112,6 +114,37 @@ def _subprocess_run(N: int, rule: str) -> tuple[int, int, float, float]:
     return int(out[0]), int(out[1]), float(out[2]), float(out[3]) / 1024
 
 
+_JIT_SCRIPT = """
+import sys, time
+sys.path.insert(0, {repo!r})
+t0 = time.perf_counter()
+import numpy as np
+from models import fbm
+t1 = time.perf_counter()
+fbm.simulate(100, m=2.0, lam=1.0, eps_max=1.0, rng=np.random.default_rng(1))
+t2 = time.perf_counter()
+print(t1 - t0, t2 - t1)
+"""
+
+
+def jit_cost() -> str:
+    """Import and first-call wall time of a fresh interpreter, with numba's cache and
+    with an empty cache directory (what a first run after installation pays)."""
+    import os
+    import tempfile
+
+    rows = []
+    with tempfile.TemporaryDirectory() as empty:
+        for label, env in (("cached kernels", {}), ("no cache (compile)",
+                                                     {"NUMBA_CACHE_DIR": empty})):
+            out = subprocess.run([sys.executable, "-c", _JIT_SCRIPT.format(repo=str(REPO))],
+                                 capture_output=True, text=True, check=True,
+                                 env=os.environ | env).stdout.split()
+            rows.append(f"| {label} | {float(out[0]):.2f} | {float(out[1]):.2f} |")
+    return ("| fresh process | import models.fbm (s) | first simulate (s) |\n|---|---|---|\n"
+            + "\n".join(rows))
+
+
 def peak_memory(N: int) -> str:
     rows = []
     for rule in ("quantile", "range"):
@@ -158,6 +191,7 @@ def renewal_knob(steps: list[float]) -> str:
 
 
 def main(quick: bool = False) -> str:
+    fbm.simulate(100, m=M, lam=LAM, eps_max=1.0, rng=np.random.default_rng(0))  # load kernels
     sizes = [10**3, 10**4, 10**5] + ([10**6] if quick else [10**6, 10**7])
     n_lit = 300 if quick else 2000
     t_table, mem_rows = throughput(sizes, n_lit)
@@ -169,13 +203,17 @@ def main(quick: bool = False) -> str:
         "### Exact event-driven simulation vs the literal procedure",
         "",
         f"m = 2, λ = 1, ε ≤ 5, on-the-fly stress (501 strains) and energy bins (100); CPU "
-        f"time, best of 3 runs for N ≤ 10⁵ (both simulations). The literal procedure is the "
+        f"time, best of 3 runs for N ≤ 10⁵ (both simulations), compiled kernels loaded before "
+        f"timing (their one-off cost is the last table). The literal procedure is the "
         f"paper's steps in plain numpy, per event: `np.argmin` over the N next-failure "
         f"strains (step 2), one O(N) scan to classify (count of thresholds above t, or their "
-        f"maximum), the new threshold drawn through the same counter-based hash (numpy on a "
-        f"1-element array) and Python bookkeeping. It is timed over its first ~{n_lit} "
-        "breaks and extrapolated to the full run's event count (its cost per event does not "
-        "depend on ε). Goal: exact / literal ≥ 1000× at N = 10⁵.",
+        f"maximum), the new threshold drawn through the same counter-based hash (the "
+        f"compiled hash on a 1-element array) and Python bookkeeping. It is timed over its "
+        f"first ~{n_lit} breaks and extrapolated to the full run's event count (its cost per "
+        "event does not depend on ε). Goal: exact / literal ≥ 1000× at N = 10⁵. The exact "
+        "simulation's inner loops are compiled (numba, `models/_fbm_kernels.py`): chunk "
+        "advance in rounds, a packed-key sort, and a rank tracker that keeps the strong/weak "
+        "boundary in a sorted band of values.",
         "",
         t_table,
         "",
@@ -192,6 +230,10 @@ def main(quick: bool = False) -> str:
         "### Renewal solver (`renewal(step=...)`)",
         "",
         renewal_knob([0.02, 0.01, 0.005, 0.0025]),
+        "",
+        "### Compiled kernels: one-off cost (wall time)",
+        "",
+        jit_cost(),
         "",
         "Recommendation: use the exact `simulate`; the stepped form is faster only at steps "
         "whose ΔU/Δε error is several per cent. Keep the renewal default step "

@@ -11,6 +11,7 @@ from typing import Any, Literal
 
 import numpy as np
 
+from models import _fbm_kernels as _kernels
 from models._checks import choice, finite_array, in_range, positive, positive_int
 
 Rule = Literal["quantile", "range"]
@@ -21,51 +22,32 @@ EVENT_DTYPE = np.dtype([
     ("threshold", "f8"), ("energy", "f8"), ("strong", "?"),
 ])
 
-_GOLDEN = np.uint64(0x9E3779B97F4A7C15)
-_GOLDEN2 = np.uint64(2 * 0x9E3779B97F4A7C15 % 2**64)  # 2·golden modulo 2⁶⁴
-_M1, _M2 = np.uint64(0xBF58476D1CE4E5B9), np.uint64(0x94D049BB133111EB)
-_S30, _S27, _S31, _S11 = (np.uint64(s) for s in (30, 27, 31, 11))
-
-
 def lattice_side(N: int) -> int:
     """Sites per lattice row, ``ceil(√N)`` (exact integer arithmetic)."""
     side = math.isqrt(N)
     return side if side * side == N else side + 1
 
 
-def _mix(z: np.ndarray) -> np.ndarray:
-    """SplitMix64 finaliser (uint64 arithmetic wraps modulo 2⁶⁴)."""
-    z = (z ^ (z >> _S30)) * _M1
-    z = (z ^ (z >> _S27)) * _M2
-    return z ^ (z >> _S31)
-
-
-def _mix_inplace(z: np.ndarray) -> np.ndarray:
-    """:func:`_mix` overwriting ``z`` (one temporary instead of six; same values)."""
-    t = z >> _S30
-    z ^= t
-    z *= _M1
-    np.right_shift(z, _S27, out=t)
-    z ^= t
-    z *= _M2
-    np.right_shift(z, _S31, out=t)
-    z ^= t
-    return z
-
-
 class _Thresholds:
-    """The k-th threshold of fiber i, from a hash, a table or a user callable."""
+    """The k-th threshold of fiber i, from a hash, a table or a user callable.
+
+    Hashed (the default): ``mix(fiber_key[i] + (k + 1)·golden)`` as a Weibull variate
+    (:mod:`models._fbm_kernels`), ``fiber_key[i] = mix(key + (i + 1)·golden)`` with
+    ``key`` drawn from ``rng``. A table is validated once; a callable is evaluated into a
+    table of draws for the compiled simulation (:meth:`columns`), grown as fibers need
+    more draws.
+    """
 
     def __init__(self, N: int, m: float, lam: float, rng: np.random.Generator | None,
                  thresholds: Any):
         self.N, self.m, self.lam = N, m, lam
-        self.table = self.func = None
+        self.inv_m = 1.0 / m
+        self.table = self.func = self.fiber_key = None
         if thresholds is None:
             if not isinstance(rng, np.random.Generator):
                 raise ValueError(f"rng must be a numpy.random.Generator, got {rng!r}")
             key = np.uint64(rng.integers(0, 2**63, dtype=np.int64))
-            # First stage of the hash, one word per fiber (8 bytes/fiber, computed once).
-            self.fiber_key = _mix(key + (np.arange(N, dtype=np.uint64) + np.uint64(1)) * _GOLDEN)
+            self.fiber_key = _kernels.fiber_keys(key, N)  # 8 bytes per fiber, once
         elif callable(thresholds):
             self.func = thresholds
         else:
@@ -73,56 +55,60 @@ class _Thresholds:
             if table.shape[0] != N:
                 raise ValueError(f"thresholds must have N = {N} rows (one per fiber), "
                                  f"got shape {table.shape}")
-            self.table = table
+            self.table = np.ascontiguousarray(table)
+            _check_positive(self.table, np.arange(N)[:, None], np.arange(table.shape[1]))
+
+    @property
+    def hashed(self) -> bool:
+        return self.fiber_key is not None
 
     def __call__(self, fiber: np.ndarray, k: np.ndarray) -> np.ndarray:
-        if self.table is not None:
-            if k.size and int(k.max()) >= self.table.shape[1]:
-                bad = int(np.argmax(k))
-                raise ValueError(
-                    f"thresholds has {self.table.shape[1]} draws per fiber but fiber "
-                    f"{int(fiber[bad])} needs draw {int(k[bad])}; pass more columns or a "
-                    "smaller eps_max")
-            t = self.table[fiber, k]
-        elif self.func is not None:
+        if self.hashed:
+            return _kernels.hash_thresholds(self.fiber_key, fiber, k, self.inv_m, self.lam)
+        if self.func is not None:
             t = np.asarray(self.func(fiber, k), dtype=float)
             if t.shape != fiber.shape:
                 raise ValueError(f"thresholds callable returned shape {t.shape}, "
                                  f"expected {fiber.shape}")
-        else:
-            return self._weibull(_mix(self.fiber_key[fiber]
-                                      + (k.astype(np.uint64) + np.uint64(1)) * _GOLDEN))
-        if t.size and not (np.all(np.isfinite(t)) and t.min() > 0):
-            bad = int(np.flatnonzero(~(np.isfinite(t) & (t > 0)))[0])
-            raise ValueError(f"thresholds must be finite and > 0, got {float(t[bad])!r} for fiber "
-                             f"{int(fiber[bad])}, draw {int(k[bad])}")
-        return t
+            _check_positive(t, fiber, k)
+            return t
+        if k.size and int(k.max()) >= self.table.shape[1]:
+            bad = int(np.argmax(k))
+            self.missing(int(fiber[bad]), int(k[bad]))
+        return self.table[fiber, k]
 
-    def counters(self) -> np.ndarray | None:
-        """Hash input of every fiber's draw k = 1 (``fiber_key + 2·golden``), for
-        :meth:`draw_next`; None unless the thresholds are hashed."""
-        if self.table is not None or self.func is not None:
-            return None
-        return self.fiber_key + _GOLDEN2
+    def missing(self, fiber: int, k: int):
+        """Raise: a fixed table has no draw ``k`` for ``fiber``."""
+        raise ValueError(
+            f"thresholds has {self.table.shape[1]} draws per fiber but fiber {fiber} needs "
+            f"draw {k}; pass more columns or a smaller eps_max")
 
-    def draw_next(self, ctr: np.ndarray, fiber: np.ndarray) -> np.ndarray:
-        """The next thresholds of ``fiber`` (distinct), advancing their ``ctr`` entries in
-        place: ``self(fiber, k)`` for each fiber's next k, without gathering k."""
-        z = ctr[fiber]
-        ctr[fiber] = z + _GOLDEN
-        return self._weibull(_mix_inplace(z))
+    def columns(self, need: int, fiber: int) -> np.ndarray:
+        """A table with at least ``need`` draws per fiber (``fiber`` asked for draw
+        ``need − 1``): a fixed table as it is (or the error), a callable's draws evaluated
+        for every fiber, the number of columns doubling."""
+        if self.table is not None and self.func is None:
+            if need > self.table.shape[1]:
+                self.missing(fiber, need - 1)
+            return self.table
+        have = 0 if self.table is None else self.table.shape[1]
+        if need <= have:
+            return self.table
+        cols = max(need, 2 * have, 4)
+        f = np.repeat(np.arange(self.N, dtype=np.int64), cols - have)
+        k = np.tile(np.arange(have, cols, dtype=np.int64), self.N)
+        new = self(f, k).reshape(self.N, cols - have)
+        self.table = new if self.table is None else np.hstack([self.table, new])
+        return self.table
 
-    def _weibull(self, h: np.ndarray) -> np.ndarray:
-        """Weibull(m, λ) variates from 64-bit hashes ``h`` (overwritten): the top 53 bits as
-        a uniform in (0, 1), then ``λ (−ln u)^(1/m)``; in place, one new array."""
-        h >>= _S11
-        u = np.add(h, 0.5)  # h < 2⁵³ converts exactly, as with h.astype(float) + 0.5
-        u *= 2.0**-53  # in (0, 1)
-        np.log(u, out=u)
-        np.negative(u, out=u)
-        u **= 1.0 / self.m  # numpy's scalar fast path: sqrt for m = 2, as `x ** 0.5`
-        u *= self.lam
-        return u
+
+def _check_positive(t: np.ndarray, fiber: np.ndarray, k: np.ndarray) -> None:
+    """Thresholds must be finite and > 0 (name the first bad one's fiber and draw)."""
+    if t.size and not (np.all(np.isfinite(t)) and t.min() > 0):
+        bad = np.unravel_index(int(np.flatnonzero(~(np.isfinite(t) & (t > 0)))[0]), t.shape)
+        f, kk = np.broadcast_arrays(fiber, k)
+        raise ValueError(f"thresholds must be finite and > 0, got {float(t[bad])!r} for fiber "
+                         f"{int(f[bad])}, draw {int(kk[bad])}")
 
 
 @dataclass(frozen=True, eq=False)

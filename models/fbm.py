@@ -40,7 +40,7 @@ the breaking fiber's own threshold included (it is replaced just after):
     strong if ``t > f · t_max`` with ``t_max`` the largest current threshold (f =
     ``range_factor``), the paper's ``0.9 t_max < t ≤ t_max``.
 
-Both are exact (:mod:`models._fbm_rank`), and events at equal strain are ordered by
+Both are exact (:mod:`models._fbm_kernels`), and events at equal strain are ordered by
 fiber index, then by the fiber's own order, exactly as the literal procedure takes them.
 
 Thresholds
@@ -60,6 +60,7 @@ from typing import Any
 
 import numpy as np
 
+from models import _fbm_kernels as _kernels
 from models._checks import finite_array, positive_int
 from models._fbm_core import (
     EVENT_DTYPE,
@@ -76,7 +77,6 @@ from models._fbm_core import (
     _Thresholds,
     lattice_side,
 )
-from models._fbm_rank import classify_chunk
 from models.fbm_reference import simulate_literal, simulate_stepped
 from models.renewal import RenewalPrediction, renewal
 
@@ -106,36 +106,50 @@ class _Chunk:
 
 
 class _Bundle:
-    """State of the event-driven simulation: restart strains, thresholds, draw counters."""
+    """State of the event-driven simulation and its chunk loop (kernels in
+    :mod:`models._fbm_kernels`): restart strains, thresholds, the hash counters or the
+    table of draws, and the strong/weak rank tracker."""
 
     def __init__(self, p: _Params, draws: _Thresholds, chunk_events: int):
         self.p, self.draws = p, draws
-        self.reset = np.zeros(p.N)
-        self.k = np.zeros(p.N, dtype=np.int64)
-        self.thr = draws(np.arange(p.N, dtype=np.int64), self.k)
-        self.ctr = draws.counters()  # hashed thresholds: next draw's hash input, not k
-        # At most ~64 failures of one fiber per chunk keeps the per-chunk rounds few.
-        self.target = int(min(chunk_events, 64 * p.N))
-        self.rho: tuple | None = None  # classification window hint (_fbm_rank.Hint)
-
-    def _classify(self, thr0, t, new, fib) -> np.ndarray:
-        p = self.p
-        if p.rule == "quantile":
-            strong, self.rho = classify_chunk(thr0, t, new, t, fib, c=p.n_top, strict=True,
-                                              rho=self.rho)
+        N = p.N
+        self.reset = np.zeros(N)
+        self.thr = draws(np.arange(N, dtype=np.int64), np.zeros(N, dtype=np.int64))
+        if draws.hashed:  # next hash input of every fiber (its draw k = 1)
+            self.ctr = draws.fiber_key + _kernels.GOLDEN2
+            self.table, self.k = np.empty((N, 0)), np.zeros(0, dtype=np.int64)
         else:
-            f = p.range_factor
-            strong, self.rho = classify_chunk(f * thr0, t, f * new, f * t, fib, c=1,
-                                              strict=False, rho=self.rho)
-        return strong
+            self.ctr = np.zeros(0, dtype=np.uint64)
+            self.table, self.k = draws.columns(1, 0), np.zeros(N, dtype=np.int64)
+        # At most ~64 failures of one fiber per chunk keeps the per-chunk rounds few.
+        self.target = int(min(chunk_events, 64 * N))
+        if p.rule == "quantile":
+            self.scale, self.strict, c = 1.0, True, p.n_top
+        else:
+            self.scale, self.strict, c = p.range_factor, False, 1
+        self.tracker = _kernels.RankTracker(self.scale * self.thr, c)
+        self.cand = np.empty(N, dtype=np.int64)
+        self.rec = np.empty((self.target + self.target // 4 + 16, 4))
 
-    def _draw(self, fiber: np.ndarray) -> np.ndarray:
-        """Next thresholds of distinct fibers (advancing their draw counters)."""
-        if self.ctr is not None:
-            return self.draws.draw_next(self.ctr, fiber)
-        kk = self.k[fiber] + 1
-        self.k[fiber] = kk
-        return self.draws(fiber, kk)
+    def _advance(self, hi: float, last: bool) -> int:
+        """Break everything failing below ``hi`` (≤ when ``last``); return the event count
+        (rows of ``self.rec``, in generation order)."""
+        p = self.p
+        m = _kernels.candidates(self.reset, self.thr, hi, last, self.cand)
+        n = 0
+        while True:
+            m, n, status = _kernels.advance(self.reset, self.thr, self.ctr, self.table, self.k,
+                                            hi, last, self.draws.inv_m, p.lam, self.cand, m,
+                                            self.rec, n)
+            if m == 0:
+                return n
+            if status == 0:  # the next round does not fit: a bigger buffer, same rows
+                rec = np.empty((2 * self.rec.shape[0] + m, 4))
+                rec[:n] = self.rec[:n]
+                self.rec = rec
+            else:  # a fiber needs a draw beyond the table's last column
+                fiber = int(self.cand[status - 1])
+                self.table = self.draws.columns(int(self.k[fiber]) + 2, fiber)
 
     def chunks(self) -> Iterator[_Chunk]:
         p, eps = self.p, 0.0
@@ -144,64 +158,15 @@ class _Bundle:
         while eps < p.eps_max:
             last = eps + width >= p.eps_max
             hi = p.eps_max if last else eps + width
-            below = np.less_equal if last else np.less
-            thr0 = self.thr.copy()
-            nxt = self.reset + self.thr  # each fiber's next failure strain
-            cand = np.flatnonzero(below(nxt, hi))
-            s, t = nxt[cand], self.thr[cand]
-            del nxt
-            parts = []
-            while cand.size:  # round r breaks the fibers failing r + 1 times in the chunk
-                new = self._draw(cand)
-                self.thr[cand], self.reset[cand] = new, s
-                parts.append((s, cand, t, new))
-                cand = np.compress(below(s + new, hi), cand)  # faster than cand[mask]
-                t = self.thr[cand]
-                s = self.reset[cand] + t
-            n = sum(x[0].size for x in parts)
+            n = self._advance(hi, last)
             if n:
-                s, fib, t, new = (np.concatenate(x) for x in zip(*parts, strict=True))
-                order = _time_order(s, fib, [x[0].size for x in parts])
-                s, fib, t, new = s[order], fib[order], t[order], new[order]
-                yield _Chunk(s, fib, t, self._classify(thr0, t, new, fib))
+                key, b = _kernels.time_keys(self.rec, n)
+                key.sort()  # numpy's sort of uint64 keys: one call, no argsort
+                order = _kernels.time_order(key, b, self.rec)
+                yield _Chunk(*self.tracker.classify(order, self.rec, self.scale, self.strict))
             # Aim the next chunk at the target number of events.
             width *= min(max(self.target / max(n, 1), 0.25), 2.0)
             eps = hi
-
-
-def _time_order(s: np.ndarray, fib: np.ndarray, round_sizes: list[int]) -> np.ndarray:
-    """Permutation putting a chunk's events in time order: by strain, equal strains by fiber,
-    then by the fiber's own order (its round, events of round r being ``round_sizes[r]``
-    consecutive entries).
-
-    One sort of uint64 keys instead of an argsort (several times faster in numpy): the
-    strain's bit pattern (monotone for positive floats) less the chunk's smallest, cut to
-    the high bits, with the event index in the low bits. Runs of equal high bits (equal
-    strains, or strains closer than the cut) are re-ordered exactly by a lexsort.
-    """
-    n = s.size
-    b = max((n - 1).bit_length(), 1)
-    bits = s.view(np.uint64)  # strains are > 0
-    lo = bits.min()
-    shift = max(int(bits.max() - lo).bit_length() - (64 - b), 0)
-    key = bits - lo
-    key >>= np.uint64(shift)
-    key <<= np.uint64(b)
-    key |= np.arange(n, dtype=np.uint64)
-    key.sort()
-    low = np.uint64((1 << b) - 1)
-    same = (key[1:] ^ key[:-1]) <= low  # neighbours with equal high bits
-    key &= low
-    order = key.view(np.int64)
-    if np.any(same):
-        run = np.zeros(n, dtype=bool)
-        run[:-1] = same
-        run[1:] |= same
-        pos = np.flatnonzero(run)
-        sub = order[pos]
-        rnd = np.searchsorted(np.cumsum(round_sizes), sub, side="right")
-        order[pos] = sub[np.lexsort((rnd, fib[sub], s[sub]))]
-    return order
 
 
 def iter_events(
@@ -222,7 +187,7 @@ def iter_events(
 
 def _bundle(p: _Params, rng, thresholds, chunk_events) -> _Bundle:
     if chunk_events is None:
-        chunk_events = min(max(p.N // 2, 1 << 12), 1 << 22)
+        chunk_events = min(max(p.N // 3, 1 << 12), 1 << 22)
     chunk_events = positive_int("chunk_events", chunk_events)
     return _Bundle(p, _Thresholds(p.N, p.m, p.lam, rng, thresholds), chunk_events)
 
@@ -288,21 +253,22 @@ def simulate(
     eps_prev = -np.inf
     for ch in bundle.chunks():
         s, t, strong = ch.strain, ch.threshold, ch.strong
-        energy = (0.5 * p.E) * t * t
+        # One compiled pass (not np.dot, which OpenBLAS threads: milliseconds per call on a
+        # busy machine, and last bits that depend on the thread count).
+        energy, e_strong, d_t, d_w, d_e, d_strong = _kernels.chunk_sums(
+            s, t, strong, 0.5 * p.E, p.eps_max)
         if grid is not None:
             sel = (grid >= eps_prev) & (grid < s[-1])
             stress_g[sel] = _stress_from(s, t, grid[sel], N=p.N, E=p.E, base_sum=sum_t)
         if bins is not None:
             pos = _bin_edges(s, edges)
             bins[0] += _segment_sums(energy, pos)
-            bins[1] += _segment_sums(energy * strong, pos)
-        sum_t += float(t.sum())
-        # Not np.dot: OpenBLAS threads it, which on a busy machine costs milliseconds per
-        # call and makes the last bits depend on the thread count; numpy's pairwise sum does not.
-        work_t += float((t * (p.eps_max - s)).sum())
-        released += float(energy.sum())
+            bins[1] += _segment_sums(e_strong, pos)
+        sum_t += d_t
+        work_t += d_w
+        released += d_e
         n_ev += s.size
-        n_strong += int(np.count_nonzero(strong))
+        n_strong += int(d_strong)
         eps_prev = float(s[-1])
         if keep_events:
             kept.append(_table(p, s, ch.fiber, t, strong))

@@ -11,8 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy import special, stats
 
-from models import _fbm_rank, fbm
-from models._fbm_rank import classify, prefix_dominance
+from models import _fbm_kernels, fbm
 from models.renewal import renewal, weibull_moment
 
 # --------------------------------------------------------------------------- exact agreement
@@ -49,13 +48,21 @@ def test_literal_equals_event_driven_same_thresholds(rule, N, m, eps_max, discre
 
 
 @pytest.mark.parametrize("rule", ["quantile", "range"])
-def test_literal_equals_event_driven_when_chunks_are_halved(rule, monkeypatch):
-    # Early strain, large chunks: the classification halves chunks (down to 64 events here).
-    monkeypatch.setattr(_fbm_rank, "MIN_SPLIT", 64)
+def test_literal_equals_event_driven_with_tiny_bands(rule, monkeypatch):
+    # Bands of ~2 values: the boundary soon leaves its band
+    # (rebuilds with widening), and only speed may change.
+    monkeypatch.setattr(_fbm_kernels, "band_size", lambda N, c: 2)
     kw = {"m": 2.0, "lam": 1.0, "eps_max": 2.5, "rule": rule, "range_factor": 0.7}
     lit = fbm.simulate_literal(2000, rng=np.random.default_rng(7), **kw)
-    ev = fbm.simulate(2000, rng=np.random.default_rng(7), chunk_events=1500, **kw)
-    np.testing.assert_array_equal(ev.events, lit.events)
+    bundle = fbm._bundle(fbm._params(2000, 2.0, 1.0, 2.5, 1.0, rule, 0.1, 0.7),
+                         np.random.default_rng(7), None, 1500)
+    ev = np.concatenate([fbm._table(bundle.p, c.strain, c.fiber, c.threshold, c.strong)
+                         for c in bundle.chunks()])
+    np.testing.assert_array_equal(ev, lit.events)
+    if rule == "quantile":  # the boundary drifts: rebuilt several times
+        assert bundle.tracker.rebuilds >= 3
+    else:  # the maximum stays in a band at the top, which took insertions
+        assert bundle.tracker.counts[0] > 2
     assert lit.n_strong > 0
 
 
@@ -70,6 +77,24 @@ def test_literal_equals_event_driven_default_draws(rule):
     assert 0 < lit.n_strong < lit.n_events
 
 
+@pytest.mark.parametrize("rule", ["quantile", "range"])
+def test_callable_thresholds_equal_the_same_table(rule, rng):
+    # A callable is evaluated into a table of draws that grows as fibers need more (from 4
+    # columns, doubling): the events are those of the table itself.
+    N, table = 300, _table(rng, 300, 60)
+    calls = []
+
+    def draw(fiber, k):
+        calls.append(int(k.max()))
+        return table[fiber, k]
+
+    kw = {"m": 2.0, "lam": 1.0, "eps_max": 8.0, "rule": rule}
+    ev = fbm.simulate(N, thresholds=draw, **kw).events
+    np.testing.assert_array_equal(ev, fbm.simulate(N, thresholds=table, **kw).events)
+    np.testing.assert_array_equal(ev, fbm.simulate_literal(N, thresholds=table, **kw).events)
+    assert max(calls) >= 8  # the table grew past its first columns
+
+
 def test_iter_events_concatenates_to_simulate():
     kw = {"m": 2.0, "lam": 1.0, "eps_max": 3.0, "chunk_events": 500}
     whole = fbm.simulate(2000, rng=np.random.default_rng(2), **kw).events
@@ -78,55 +103,43 @@ def test_iter_events_concatenates_to_simulate():
     np.testing.assert_array_equal(np.concatenate(chunks), whole)
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=80, deadline=None)
 @given(st.data())
-def test_classify_matches_brute_force(data):
-    # Exact rank counts against a changing multiset, with many ties (small integers).
+def test_rank_tracker_matches_brute_force(data):
+    # Exact rank counts against a changing multiset, with many ties (small integers): the
+    # tracker's "fewer than c values beat q" against counting them, for both comparisons,
+    # any band size (rebuilds, widening to the whole line; with 30 values a buffer of 16
+    # must grow) and the range rule's scaled values.
     n = data.draw(st.integers(1, 30))
     k = data.draw(st.integers(1, 60))
-    ints = st.integers(0, 6)
+    ints = st.integers(1, 7)
     x0 = np.array(data.draw(st.lists(ints, min_size=n, max_size=n)), float)
     cur = x0.copy()
     fib = np.array(data.draw(st.lists(st.integers(0, n - 1), min_size=k, max_size=k)))
     new = np.array(data.draw(st.lists(ints, min_size=k, max_size=k)), float)
     c = data.draw(st.integers(1, n))
     strict = data.draw(st.booleans())
+    scale = data.draw(st.sampled_from([1.0, 0.5]))
     q, expect = np.empty(k), np.empty(k, bool)
     for j in range(k):
-        q[j] = cur[fib[j]]
+        q[j] = cur[fib[j]] / scale
         beats = cur > q[j] if strict else cur >= q[j]
         expect[j] = np.count_nonzero(beats) < c
-        cur[fib[j]] = new[j]
-    got, _ = classify(x0, q, new, q, c=c, strict=strict)
-    np.testing.assert_array_equal(got, expect)
-    # A stale hint from another chunk (any radii, any band of values): only speed may change.
-    lo, width = data.draw(st.integers(-1, 6)), data.draw(st.integers(0, 7))
-    edge = data.draw(st.sampled_from([0.0, 0.5]))  # band edges on tied values, or between
-    hint = _fbm_rank.Hint(data.draw(st.integers(1, n)), data.draw(st.integers(1, n)),
-                          lo - edge, np.inf if width == 7 else lo + width + edge)
-    got, _ = classify(x0, q, new, q, c=c, strict=strict, rho=hint)
-    np.testing.assert_array_equal(got, expect)
-    # The same through the time-halving wrapper, forced to split down to 2-event pieces.
-    old_min = _fbm_rank.MIN_SPLIT
-    _fbm_rank.MIN_SPLIT = 2
+        cur[fib[j]] = scale * new[j]
+    band = data.draw(st.integers(1, 40))
+    old = _fbm_kernels.band_size
+    _fbm_kernels.band_size = lambda N, c: band
     try:
-        got, _ = _fbm_rank.classify_chunk(x0, q, new, q, fib, c=c, strict=strict, rho=n)
+        tracker = _fbm_kernels.RankTracker(x0, c)
     finally:
-        _fbm_rank.MIN_SPLIT = old_min
-    np.testing.assert_array_equal(got, expect)
-
-
-@pytest.mark.parametrize(("n_p", "n_q"), [(300, 200), (1500, 900)])  # all pairs; by levels
-def test_prefix_dominance_brute_force(rng, n_p, n_q):
-    orders = rng.permutation(n_p + n_q)
-    po, qo = orders[:n_p], orders[n_p:]
-    pv, qv = rng.integers(0, 20, n_p).astype(float), rng.integers(0, 20, n_q).astype(float)
-    pw = rng.choice([-1, 1], n_p)
-    for strict in (True, False):
-        beat = (pv[None, :] > qv[:, None]) if strict else (pv[None, :] >= qv[:, None])
-        expect = ((po[None, :] < qo[:, None]) & beat) @ pw
-        got = prefix_dominance(po, pv, pw, qo, qv, strict=strict)
-        np.testing.assert_array_equal(got, expect)
+        _fbm_kernels.band_size = old
+    rec = np.column_stack([np.arange(1.0, k + 1), fib, q, new])
+    s, f, t, strong = tracker.classify(np.arange(k), rec, scale, strict)
+    np.testing.assert_array_equal(strong, expect)
+    np.testing.assert_array_equal(s, rec[:, 0])
+    np.testing.assert_array_equal(f, fib)
+    np.testing.assert_array_equal(t, q)
+    np.testing.assert_array_equal(tracker.cur, cur)
 
 
 # --------------------------------------------------------------------------- conservation
