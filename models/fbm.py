@@ -19,7 +19,7 @@ Simulations
 :func:`simulate`
     Exact and event driven, with no O(N) work per event: strain is advanced in chunks
     holding about ``chunk_events`` events; in a chunk every fiber whose next failure
-    lies below the chunk end is broken (vectorised, new thresholds drawn in bulk) until
+    lies below the chunk end is broken (compiled loops, :mod:`models._fbm_kernels`) until
     none is left, and the chunk's events are sorted. Memory stays bounded: keep the
     table (``keep_events``) or only the reductions on a strain grid (``strain_grid``,
     ``energy_edges``); :func:`iter_events` streams the chunks.
@@ -226,7 +226,7 @@ def simulate(
         Compute the stress on this grid and the energy per strain bin (all and strong)
         during the run, so that ``keep_events=False`` still gives them.
     chunk_events : int, optional
-        Events per chunk (memory knob; default ``clip(N/2, 2¹², 2²²)``). The result does
+        Events per chunk (memory knob; default ``clip(N/3, 2¹², 2²²)``). The result does
         not depend on it.
 
     Returns
