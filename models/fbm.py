@@ -114,13 +114,14 @@ class _Bundle:
         self.p, self.draws = p, draws
         N = p.N
         self.reset = np.zeros(N)
-        self.thr = draws(np.arange(N, dtype=np.int64), np.zeros(N, dtype=np.int64))
         if draws.hashed:  # next hash input of every fiber (its draw k = 1)
+            self.thr = draws(np.arange(N, dtype=np.int64), np.zeros(N, dtype=np.int64))
             self.ctr = draws.fiber_key + _kernels.GOLDEN2
             self.table, self.k = np.empty((N, 0)), np.zeros(0, dtype=np.int64)
-        else:
-            self.ctr = np.zeros(0, dtype=np.uint64)
+        else:  # a table (a callable's is evaluated once, not also for the first draws)
             self.table, self.k = draws.columns(1, 0), np.zeros(N, dtype=np.int64)
+            self.thr = self.table[:, 0].copy()
+            self.ctr = np.zeros(0, dtype=np.uint64)
         # At most ~64 failures of one fiber per chunk keeps the per-chunk rounds few.
         self.target = int(min(chunk_events, 64 * N))
         if p.rule == "quantile":
