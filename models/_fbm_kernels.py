@@ -8,10 +8,11 @@ offers these loops: they are the bundle's own bookkeeping.
 
 Every kernel is exact (no approximation is made anywhere):
 
-:func:`weibull_from_hash`
-    A 64-bit hash → Weibull(m, λ) variate: the top 53 bits as a uniform in (0, 1),
-    then ``λ (−ln u)^(1/m)``. *Every* hashed threshold of every simulation goes
-    through this one function, so the literal, event-driven and stepped runs see
+:func:`weibull_from_bits` (with :func:`log_normal`)
+    A 64-bit hash → Weibull(m, λ) variate: the top 52 bits as a uniform in (0, 1),
+    then ``λ (−ln u)^(1/m)`` with a branch-free logarithm the compiler vectorizes.
+    *Every* hashed threshold of every simulation goes through this one function (in
+    :func:`_weibull_many`), so the literal, event-driven and stepped runs see
     bit-identical thresholds.
 :func:`candidates` / :func:`advance`
     Break, in one chunk of strain ``[ε, hi)``, every fiber whose next failure lies
@@ -19,21 +20,28 @@ Every kernel is exact (no approximation is made anywhere):
     the (r + 1)-th time, in fiber order), drawing the new thresholds as they go.
     Resumable: it stops when the output is full or a table of thresholds has no more
     columns, and carries on from there.
-:func:`time_keys` / :func:`time_order`
-    Put a chunk in time order: sorting packed ``uint64`` keys (strain bits, row) is one
-    numpy sort; runs of equal high bits are then re-ordered exactly by (strain, fiber,
-    row), which is (strain, fiber, the fiber's own order).
+:func:`time_key` / :func:`settle_ties`
+    Put a chunk in time order: :func:`advance` writes a packed ``uint64`` key (strain
+    bits, row) per event, one numpy sort orders them, and runs of equal high bits are
+    then re-ordered exactly by (strain, fiber, row), which is (strain, fiber, the fiber's
+    own order).
 :func:`classify` (through :class:`RankTracker`)
     Strong/weak for each event in time order against the *current* thresholds, exactly:
     with ``B`` the ``c``-th largest current value, "fewer than ``c`` values beat ``q``"
     is ``q ≥ B`` for ``>`` and ``q > B`` for ``≥``. ``B`` is tracked in a sorted band of
     the values around it; each event replaces one value, so ``B`` moves by at most one
     rank, and the band is rebuilt from all current values only when ``B`` leaves it.
-:func:`chunk_sums`
-    The per-chunk energies and running sums of :func:`models.fbm.simulate`.
+:func:`chunk_reduce`
+    The running sums, stress grid and energy bins of :func:`models.fbm.simulate`, in one
+    pass per chunk.
 
-Threshold values depend on the C library's ``log`` (as numpy's did on its SIMD ``log``):
-bit-identical on one machine and software stack, equal to ~1 ulp across them.
+Threshold values use only IEEE-754 arithmetic (the logarithm is fdlibm's algorithm written
+out, not the C library's) and, for m ∉ {1, 2}, the C library's ``pow``: for m = 1 and 2
+they are the same bits on every machine.
+
+Memory: the chunk's rows are read in time order, i.e. at random; :func:`_prefetch` asks
+for rows a few events ahead. The buffers (rows, keys, candidates, draws) are allocated
+once per simulation and reused by every chunk.
 """
 
 from __future__ import annotations
@@ -42,6 +50,10 @@ import math
 
 import numba as nb
 import numpy as np
+from llvmlite import ir
+from numba import types
+from numba.core import cgutils
+from numba.extending import intrinsic
 
 __all__ = [
     "GOLDEN",
@@ -50,13 +62,17 @@ __all__ = [
     "advance",
     "band_size",
     "candidates",
+    "chunk_reduce",
     "classify",
     "fiber_keys",
+    "fill_keys",
     "hash_thresholds",
+    "key_layout",
+    "log_normal",
     "mix",
-    "time_keys",
-    "time_order",
-    "weibull_from_hash",
+    "settle_ties",
+    "time_key",
+    "weibull_from_bits",
 ]
 
 GOLDEN = np.uint64(0x9E3779B97F4A7C15)
@@ -66,6 +82,93 @@ _S11, _S27, _S30, _S31 = np.uint64(11), np.uint64(27), np.uint64(30), np.uint64(
 _ONE = np.uint64(1)
 
 _JIT = {"cache": True, "nogil": True, "error_model": "numpy"}
+_S12 = np.uint64(12)
+_HALF_ULP = 2.220446049250313e-16  # 2⁻⁵²
+
+
+@intrinsic
+def _f2u(typingctx, x):
+    """The IEEE-754 bits of a float64 as a uint64 (an LLVM bitcast, vectorizable)."""
+    if x != types.float64:
+        return None
+
+    def codegen(context, builder, signature, args):
+        return builder.bitcast(args[0], context.get_value_type(types.uint64))
+
+    return types.uint64(types.float64), codegen
+
+
+@intrinsic
+def _u2f(typingctx, x):
+    """The float64 whose IEEE-754 bits are the uint64 ``x``."""
+    if x != types.uint64:
+        return None
+
+    def codegen(context, builder, signature, args):
+        return builder.bitcast(args[0], context.get_value_type(types.float64))
+
+    return types.float64(types.uint64), codegen
+
+
+@intrinsic
+def _prefetch(typingctx, arr, i):
+    """Hint the CPU to fetch row (or element) ``i`` of ``arr`` into cache (LLVM's
+    ``prefetch``; no effect on results). The time-ordered pass reads the chunk's rows in
+    a random order; fetching a few rows ahead hides part of the cache misses (measured
+    −20 % per event)."""
+    def codegen(context, builder, signature, args):
+        aryty = signature.args[0]
+        ary = context.make_array(aryty)(context, builder, args[0])
+        zero = context.get_constant(types.intp, 0)
+        idx = [args[1]] + [zero] * (aryty.ndim - 1)
+        ptr = cgutils.get_item_pointer(context, builder, aryty, ary, idx)
+        i8p = ir.IntType(8).as_pointer()
+        i32 = ir.IntType(32)
+        fnty = ir.FunctionType(ir.VoidType(), [i8p, i32, i32, i32])
+        fn = cgutils.get_or_insert_function(builder.module, fnty, "llvm.prefetch.p0i8")
+        # read, high temporal locality, data cache
+        builder.call(fn, [builder.bitcast(ptr, i8p), ir.Constant(i32, 0), ir.Constant(i32, 3),
+                          ir.Constant(i32, 1)])
+        return context.get_dummy_value()
+
+    return types.void(arr, types.intp), codegen
+
+
+# fdlibm/musl ``log`` (e_log.c, Sun Microsystems 1993): ln 2 split in two, and the
+# minimax coefficients of (ln(1+f) − 2s + s·(ln(1+f) ...)) in s = f/(2+f).
+_LN2_HI, _LN2_LO = 6.93147180369123816490e-01, 1.90821492927058770002e-10
+_LG1, _LG2 = 6.666666666666735130e-01, 3.999999999940941908e-01
+_LG3, _LG4 = 2.857142874366239149e-01, 2.222219843214978396e-01
+_LG5, _LG6, _LG7 = 1.818357216161805012e-01, 1.531383769920937332e-01, 1.479819860511658591e-01
+_HX_SHIFT = np.uint64(0x3FF00000 - 0x3FE6A09E)
+_HX_SQRT_HALF = np.uint64(0x3FE6A09E)
+_S20, _S32 = np.uint64(20), np.uint64(32)
+_M20, _M32 = np.uint64(0x000FFFFF), np.uint64(0xFFFFFFFF)
+
+
+@nb.njit(inline="always", **_JIT)
+def log_normal(x: float) -> float:
+    """Natural log of a positive *normal* float64, branch-free (< 1 ulp; tested).
+
+    fdlibm's algorithm (as in musl): ``x = 2^k (1 + f)`` with ``√2/2 ≤ 1 + f < √2``,
+    ``ln x = k ln 2 + ln(1 + f)`` from a degree-14 minimax series in ``s = f/(2 + f)``.
+    Why by hand: the C library's ``log`` is a call LLVM cannot vectorize (numba has no
+    SVML here), and this one gives the same bits on every IEEE-754 machine. No checks:
+    zero, negatives, subnormals, inf and NaN are not handled (the callers pass
+    ``u ∈ [2⁻⁵³, 1)``).
+    """
+    ix = _f2u(x)
+    hx = (ix >> _S32) + _HX_SHIFT  # high word, shifted so that k flips at √2/2
+    k = np.int64(hx >> _S20) - 0x3FF
+    hx = (hx & _M20) + _HX_SQRT_HALF
+    f = _u2f((hx << _S32) | (ix & _M32)) - 1.0
+    hfsq = 0.5 * f * f
+    s = f / (2.0 + f)
+    z = s * s
+    w = z * z
+    r = z * (_LG1 + w * (_LG3 + w * (_LG5 + w * _LG7))) + w * (_LG2 + w * (_LG4 + w * _LG6))
+    dk = np.float64(k)
+    return s * (hfsq + r) + dk * _LN2_LO - hfsq + f + dk * _LN2_HI
 
 
 @nb.njit(**_JIT)
@@ -76,16 +179,38 @@ def mix(z: np.uint64) -> np.uint64:
     return z ^ (z >> _S31)
 
 
-@nb.njit(**_JIT)
-def weibull_from_hash(h: np.uint64, inv_m: float, lam: float) -> float:
-    """Weibull(m, λ) variate from a 64-bit hash (``inv_m = 1/m``; exact ``sqrt`` for m = 2)."""
-    u = (np.float64(h >> _S11) + 0.5) * 1.1102230246251565e-16  # 2⁻⁵³: u in (0, 1)
-    x = -math.log(u)
+@nb.njit(inline="always", **_JIT)
+def hash_bits(h: np.uint64) -> np.int64:
+    """The top 52 bits of a hash, the integer behind :func:`weibull_from_bits`."""
+    return np.int64(h >> _S12)
+
+
+@nb.njit(inline="always", **_JIT)
+def weibull_from_bits(v: np.int64, inv_m: float, lam: float) -> float:
+    """Weibull(m, λ) variate from 52 random bits ``v``: ``u = (v + ½) 2⁻⁵²`` (exact, in
+    (0, 1), never 0 or 1), then ``λ (−ln u)^(1/m)`` (``inv_m = 1/m``; exact ``sqrt``
+    for m = 2, no power for m = 1)."""
+    x = -log_normal((np.float64(v) + 0.5) * _HALF_ULP)
     if inv_m == 0.5:
         x = math.sqrt(x)
     elif inv_m != 1.0:
         x = x**inv_m
     return lam * x
+
+
+@nb.njit(**_JIT)
+def _weibull_many(v, m, inv_m, lam, out):
+    """``out[j] = weibull_from_bits(v[j])`` for j < m, in one vectorized loop per case
+    (the same operations as the scalar function, so the same bits)."""
+    if inv_m == 0.5:
+        for j in range(m):
+            out[j] = weibull_from_bits(v[j], 0.5, lam)
+    elif inv_m == 1.0:
+        for j in range(m):
+            out[j] = weibull_from_bits(v[j], 1.0, lam)
+    else:
+        for j in range(m):
+            out[j] = weibull_from_bits(v[j], inv_m, lam)
 
 
 @nb.njit(**_JIT)
@@ -101,64 +226,80 @@ def fiber_keys(key: np.uint64, N: int) -> np.ndarray:
 def hash_thresholds(fiber_key: np.ndarray, fiber: np.ndarray, k: np.ndarray, inv_m: float,
                     lam: float) -> np.ndarray:
     """Draw ``k`` of each ``fiber``: ``mix(fiber_key[fiber] + (k + 1)·golden)`` as a Weibull."""
-    out = np.empty(fiber.size)
+    v = np.empty(fiber.size, dtype=np.int64)
     for j in range(fiber.size):
-        z = fiber_key[fiber[j]] + (np.uint64(k[j]) + _ONE) * GOLDEN
-        out[j] = weibull_from_hash(mix(z), inv_m, lam)
+        v[j] = hash_bits(mix(fiber_key[fiber[j]] + (np.uint64(k[j]) + _ONE) * GOLDEN))
+    out = np.empty(fiber.size)
+    _weibull_many(v, v.size, inv_m, lam, out)
     return out
 
 
 @nb.njit(**_JIT)
-def candidates(reset, thr, hi, inclusive, cand):
+def candidates(reset, thr, hi, inclusive, cand, mask):
     """Fill ``cand`` with the fibers whose next failure ``reset + thr`` lies below ``hi``
-    (``≤`` when ``inclusive``), in fiber order; return how many (branch-free scan)."""
-    m = 0
-    for i in range(reset.size):
+    (``≤`` when ``inclusive``), in fiber order; return how many. Two passes: the test
+    into ``mask`` (uint8, ≥ N; vectorized), then a branch-free compaction (2.3× faster
+    than the one fused loop)."""
+    N = reset.size
+    for i in range(N):
         s = reset[i] + thr[i]
+        mask[i] = (s < hi) | (inclusive & (s == hi))
+    m = 0
+    for i in range(N):
         cand[m] = i
-        m += (s < hi) | (inclusive & (s == hi))
+        m += mask[i]
     return m
 
 
 @nb.njit(**_JIT)
-def advance(reset, thr, ctr, table, k, hi, inclusive, inv_m, lam, cand, m, rec, n):
+def advance(reset, thr, ctr, table, k, hi, inclusive, inv_m, lam, cand, m, rec, n, vbuf, nbuf,
+            key, lo_bits, shift, b):
     """Break the ``m`` candidate fibers ``cand[:m]`` (:func:`candidates`) and, round after
     round, every one whose next failure is still below ``hi``, appending events at ``n``.
 
-    Round r holds the fibers failing for the (r + 1)-th time in the chunk, in fiber order;
-    the draws of one round are independent, so the loop is throughput- not latency-bound.
-    Thresholds are hashed (``table`` has no columns: ``ctr`` holds each fiber's next hash
-    input, advancing by golden per draw) or read from ``table[i, k[i] + 1]``. Returns
-    ``(m, n, status)``: status 0 — done (``m == 0``) or the output cannot take the next
-    round (resume with the returned ``m``); 1 + j — candidate ``cand[j]`` needs a column
-    of ``table`` beyond its last. State is consistent for resuming.
+    Round r holds the fibers failing for the (r + 1)-th time in the chunk, in fiber order.
+    The draws of one round are independent: they are made first, in loops the compiler
+    vectorizes (hash bits into ``vbuf``, thresholds into ``nbuf``; both ≥ N long), then
+    the round's events are written. Thresholds are hashed (``table`` has no columns:
+    ``ctr`` holds each fiber's next hash input, advancing by golden per draw) or read
+    from ``table[i, k[i] + 1]``. Returns ``(m, n, status)``: status 0 — done (``m == 0``)
+    or the output cannot take the next round (resume with the returned ``m``); 1 + j —
+    candidate ``cand[j]`` needs a column of ``table`` beyond its last. State is
+    consistent for resuming.
 
-    Events go to ``rec[n] = (strain, fiber, threshold, new threshold)``: one row per
-    event, so that :func:`time_sort` moves one cache line per event.
+    Events go to ``rec[n] = (strain, fiber, threshold, new threshold)`` (one row per
+    event, so that the time-ordered pass reads one cache line per event) and their sort
+    keys to ``key[n]`` (:func:`time_key`; same size as ``rec``).
     """
     cap = rec.shape[0]
     hashed = table.shape[1] == 0
     while m:
         if n + m > cap:
             return m, n, 0
-        if not hashed:
+        if hashed:
+            for j in range(m):
+                i = cand[j]
+                z = ctr[i]
+                ctr[i] = z + GOLDEN
+                vbuf[j] = hash_bits(mix(z))
+            _weibull_many(vbuf, m, inv_m, lam, nbuf)
+        else:
             for j in range(m):
                 if k[cand[j]] + 1 >= table.shape[1]:
                     return m, n, 1 + j
+            for j in range(m):
+                i = cand[j]
+                kk = k[i] + 1
+                k[i] = kk
+                nbuf[j] = table[i, kk]
         m2 = 0
         for j in range(m):
             i = cand[j]
             t = thr[i]
             s = reset[i] + t
-            if hashed:
-                z = ctr[i]
-                ctr[i] = z + GOLDEN
-                new = weibull_from_hash(mix(z), inv_m, lam)
-            else:
-                kk = k[i] + 1
-                k[i] = kk
-                new = table[i, kk]
+            new = nbuf[j]
             rec[n, 0], rec[n, 1], rec[n, 2], rec[n, 3] = s, i, t, new
+            key[n] = time_key(s, n, lo_bits, shift, b)
             n += 1
             reset[i], thr[i] = s, new
             s2 = s + new
@@ -168,36 +309,30 @@ def advance(reset, thr, ctr, table, k, hi, inclusive, inv_m, lam, cand, m, rec, 
     return 0, n, 0
 
 
-@nb.njit(**_JIT)
-def _bit_length(x: np.uint64) -> int:
-    n = 0
-    while x:
-        x >>= _ONE
-        n += 1
-    return n
+@nb.njit(inline="always", **_JIT)
+def time_key(s: float, row: int, lo_bits: np.uint64, shift: np.uint64, b: np.uint64) -> np.uint64:
+    """Packed sort key of an event at strain ``s`` ≥ 0 in row ``row``: the high bits of
+    ``bits(s) − lo_bits`` (monotone for non-negative floats; ``lo_bits`` = bits of a
+    lower bound of the chunk's strains) above the row in the low ``b`` bits. Sorting the
+    keys orders by strain, then by row, except within runs of equal high bits, which
+    :func:`settle_ties` orders."""
+    return (((_f2u(s) - lo_bits) >> shift) << b) | np.uint64(row)
+
+
+def key_layout(lo: float, hi: float, rows: int) -> tuple[np.uint64, np.uint64, np.uint64]:
+    """``(lo_bits, shift, b)`` of :func:`time_key` for strains in ``[lo, hi]`` (≥ 0) and
+    row indices below ``rows``: ``b`` bits for the row, the strain span cut to the rest."""
+    lo_bits = np.float64(lo).view(np.uint64)
+    span = int(np.float64(hi).view(np.uint64) - lo_bits)
+    b = max((rows - 1).bit_length(), 1)
+    return lo_bits, np.uint64(max(span.bit_length() - (64 - b), 0)), np.uint64(b)
 
 
 @nb.njit(**_JIT)
-def time_keys(rec: np.ndarray, n: int) -> tuple[np.ndarray, int]:
-    """Packed sort keys of rows ``rec[:n]`` (positive strains): the high bits of
-    ``bits(strain) − min`` (monotone for positive floats), the row index in the low ``b``
-    bits (returned). Sorting them orders by strain, then by row, except within runs of
-    equal high bits, which :func:`time_order` settles."""
-    b = max(_bit_length(np.uint64(max(n - 1, 0))), 1)
-    rv = rec.view(np.uint64)
-    key = np.empty(n, dtype=np.uint64)
-    lo = top = rv[0, 0] if n else np.uint64(0)
+def fill_keys(rec, key, n, lo_bits, shift, b):
+    """``key[j] = time_key(rec[j, 0], j)`` for rows j < n (after a change of layout)."""
     for j in range(n):
-        bits = rv[j, 0]
-        key[j] = bits
-        lo = min(lo, bits)
-        top = max(top, bits)
-    span = _bit_length(top - lo)
-    shift = np.uint64(max(span - (64 - b), 0))
-    ub = np.uint64(b)
-    for j in range(n):
-        key[j] = (((key[j] - lo) >> shift) << ub) | np.uint64(j)
-    return key, b
+        key[j] = time_key(rec[j, 0], j, lo_bits, shift, b)
 
 
 @nb.njit(**_JIT)
@@ -211,29 +346,29 @@ def _after(rec, a, b):
 
 
 @nb.njit(**_JIT)
-def time_order(key: np.ndarray, b: int, rec: np.ndarray) -> np.ndarray:
-    """Permutation from sorted keys: by strain, equal strains by fiber, then by row (a
-    fiber's own order); runs whose high bits are equal (strains equal or closer than the
-    cut) are insertion-sorted by that triple."""
+def settle_ties(key, b, rec):
+    """Order sorted keys exactly by (strain, fiber, row), in place: runs of keys whose
+    high bits are equal (strains equal or closer than the cut; rare) are insertion-sorted
+    by that triple. Equal strains are then taken in fiber order and a fiber's own events
+    in its order, as the literal procedure takes them."""
     n = key.size
-    low = (_ONE << np.uint64(b)) - _ONE
-    order = np.empty(n, dtype=np.int64)
-    for j in range(n):
-        order[j] = np.int64(key[j] & low)
+    low = (_ONE << b) - _ONE
     j = 0
-    while j < n:
-        e = j + 1
+    while j < n - 1:
+        if (key[j + 1] ^ key[j]) > low:
+            j += 1
+            continue
+        e = j + 2
         while e < n and (key[e] ^ key[j]) <= low:
             e += 1
         for a in range(j + 1, e):  # short runs
-            x = order[a]
+            x = key[a]
             p = a - 1
-            while p >= j and _after(rec, order[p], x):
-                order[p + 1] = order[p]
+            while p >= j and _after(rec, np.int64(key[p] & low), np.int64(x & low)):
+                key[p + 1] = key[p]
                 p -= 1
-            order[p + 1] = x
+            key[p + 1] = x
         j = e
-    return order
 
 
 def band_size(N: int, c: int) -> int:
@@ -268,6 +403,7 @@ class RankTracker:
         self.vals = np.empty(max(4 * self.K, 16))
         self.edges = np.array([lo, hi])  # (lo, hi]
         self.counts = np.zeros(3, dtype=np.int64)  # n, above, rebuilds
+        self._out = None  # output buffers of classify
         while True:
             n, above = _build(self.cur, self.vals, lo, hi)
             if n >= 0:
@@ -279,16 +415,22 @@ class RankTracker:
     def rebuilds(self) -> int:
         return int(self.counts[2])
 
-    def classify(self, order: np.ndarray, rec: np.ndarray, scale: float, strict: bool):
+    def classify(self, key: np.ndarray, b: int, rec: np.ndarray, scale: float, strict: bool):
         """Time-ordered ``(strain, fiber, threshold, strong)`` of a chunk generated in
-        another order (rows ``rec`` of :func:`advance`, ``order``: :func:`time_order`);
-        see :func:`classify`."""
-        n_ev = order.size
-        s, f, t = np.empty(n_ev), np.empty(n_ev, dtype=np.int64), np.empty(n_ev)
-        strong = np.empty(n_ev, dtype=np.bool_)
+        another order: rows ``rec`` of :func:`advance` taken in the order of ``key & (2^b −
+        1)`` (``key``: uint64, sorted and settled keys of :func:`time_key`, or row indices
+        with b = 63); see :func:`classify`. The arrays are views of buffers the tracker
+        reuses: valid until the next call (fresh pages cost ~1 ns per event per array)."""
+        n_ev = key.size
+        low = (np.uint64(1) << np.uint64(b)) - np.uint64(1)
+        if self._out is None or self._out[0].size < n_ev:
+            size = max(n_ev, 2 * (0 if self._out is None else self._out[0].size))
+            self._out = (np.empty(size), np.empty(size, dtype=np.int64), np.empty(size),
+                         np.empty(size, dtype=np.bool_))
+        s, f, t, strong = (a[:n_ev] for a in self._out)
         j = 0
         while True:
-            j = classify(order, rec, scale, strict, self.c, self.K, self.cur, self.vals,
+            j = classify(key, low, rec, scale, strict, self.c, self.K, self.cur, self.vals,
                          self.edges, self.counts, s, f, t, strong, j)
             if j == n_ev:
                 return s, f, t, strong
@@ -297,6 +439,21 @@ class RankTracker:
             vals = np.empty(2 * self.vals.size)
             vals[: self.vals.size] = self.vals
             self.vals = vals
+
+
+@nb.njit(inline="always", **_JIT)
+def _shift_down(vals, a, b):
+    """``vals[a:b] = vals[a + 1:b + 1]`` in place (a numba slice copy between overlapping
+    views allocates a temporary: ~1 µs, the band's main cost before)."""
+    for i in range(a, b):
+        vals[i] = vals[i + 1]
+
+
+@nb.njit(inline="always", **_JIT)
+def _shift_up(vals, a, b):
+    """``vals[a + 1:b + 1] = vals[a:b]`` in place."""
+    for i in range(b, a, -1):
+        vals[i] = vals[i - 1]
 
 
 @nb.njit(**_JIT)
@@ -312,18 +469,44 @@ def _find(vals, n, x, right):
     return a
 
 
+@nb.njit(inline="always", **_JIT)
+def _collect(cur, i0, i1, lo, hi, vals, n):
+    """Append the values of ``cur[i0:i1]`` in ``(lo, hi]`` to ``vals`` (as room allows);
+    return the new count, room or not."""
+    cap = vals.size
+    for i in range(i0, i1):
+        x = cur[i]
+        if (x > lo) & (x <= hi):
+            if n < cap:
+                vals[n] = x
+            n += 1
+    return n
+
+
 @nb.njit(**_JIT)
 def _build(cur, vals, lo, hi):
     """Fill ``vals`` with the sorted values of ``cur`` in ``(lo, hi]``; return ``(n,
-    above)``, or ``n = -1`` when they do not fit in ``vals``."""
+    above)``, or ``n = -1`` when they do not fit in ``vals`` (n must be < its size).
+
+    One pass: blocks of 64 values are counted in vectorized loops, and only blocks holding
+    a band value (few: the band holds ~K of N values) are collected one by one.
+    """
+    N = cur.size
     n, above = 0, 0
-    cap = vals.size
-    last = cap - 1
-    for x in cur:  # branch-free: every value is written, only band values advance n
-        above += x > hi
-        vals[min(n, last)] = x
-        n += (x > lo) & (x <= hi)
-    if n >= cap:  # (n == cap: later writes went to the last band value)
+    full = N - N % 64
+    for a in range(0, full, 64):
+        up, inside = 0, 0
+        for i in range(a, a + 64):
+            x = cur[i]
+            up += np.int64(x > hi)
+            inside += np.int64(x > lo) - np.int64(x > hi)  # lo < hi
+        above += up
+        if inside:
+            n = _collect(cur, a, a + 64, lo, hi, vals, n)
+    for i in range(full, N):
+        above += np.int64(cur[i] > hi)
+    n = _collect(cur, full, N, lo, hi, vals, n)
+    if n >= vals.size:
         return -1, above
     vals[:n].sort()
     return n, above
@@ -382,15 +565,20 @@ def _commit(rec, g, j, t, a, b, bound, strict, hi, above, cur, s_o, f_o, t_o, st
     return above + np.int64(b > hi) - np.int64(a > hi)
 
 
+_AHEAD = 16  # rows prefetched ahead by the time-ordered pass (8–32 measured alike)
+
+
 @nb.njit(**_JIT)
-def _quiet_run(order, rec, scale, strict, c, cur, vals, lo, hi, n, above, s_o, f_o, t_o,
+def _quiet_run(key, low, rec, scale, strict, c, cur, vals, lo, hi, n, above, s_o, f_o, t_o,
                strong_o, start):
     """Events from ``j`` on while neither the removed nor the inserted value falls in the
     band and the boundary stays in it (the band and ``n`` do not change, so this loop
     holds no band code: it runs ~3x faster). Returns ``(j, above)`` at the first event
     that needs the band."""
-    for j in range(start, order.size):
-        g = order[j]
+    last = key.size - 1
+    for j in range(start, key.size):
+        g = np.int64(key[j] & low)
+        _prefetch(rec, np.int64(key[min(j + _AHEAD, last)] & low))
         t, new = rec[g, 2], rec[g, 3]
         a = scale * t  # == cur[fiber]: no read of cur needed
         b = scale * new
@@ -399,15 +587,16 @@ def _quiet_run(order, rec, scale, strict, c, cur, vals, lo, hi, n, above, s_o, f
             return j, above
         above = _commit(rec, g, j, t, a, b, vals[n - r], strict, hi, above, cur, s_o, f_o, t_o,
                         strong_o)
-    return order.size, above
+    return key.size, above
 
 
 @nb.njit(**_JIT)
-def classify(order, rec, scale, strict, c, K, cur, vals, edges, counts, s_o, f_o, t_o,
+def classify(key, low, rec, scale, strict, c, K, cur, vals, edges, counts, s_o, f_o, t_o,
              strong_o, start):
     """Time order and strong flags of a chunk; the band state persists across chunks.
 
-    Event ``j`` (row ``order[j]`` of ``rec``) queries its threshold ``t`` against ``B``,
+    Event ``j`` (row ``key[j] & low`` of ``rec``: keys sorted and settled, or any row
+    indices) queries its threshold ``t`` against ``B``,
     the ``c``-th largest of the current values ``cur`` (``scale ×`` thresholds, the
     breaking one included), then replaces the breaking value ``scale × t`` by
     ``scale × new``. Strong: ``t ≥ B`` (``strict``: fewer than c values ``>`` t) or
@@ -419,11 +608,11 @@ def classify(order, rec, scale, strict, c, K, cur, vals, edges, counts, s_o, f_o
     n, above = counts[0], counts[1]
     j = start
     while True:
-        j, above = _quiet_run(order, rec, scale, strict, c, cur, vals, lo, hi, n, above,
+        j, above = _quiet_run(key, low, rec, scale, strict, c, cur, vals, lo, hi, n, above,
                               s_o, f_o, t_o, strong_o, j)
-        if j == order.size:
+        if j == key.size:
             break
-        g = order[j]
+        g = np.int64(key[j] & low)
         t, new = rec[g, 2], rec[g, 3]
         r = c - above
         if r < 1 or r > n:
@@ -446,51 +635,120 @@ def classify(order, rec, scale, strict, c, K, cur, vals, edges, counts, s_o, f_o
             if b >= a:
                 i = _find(vals, n, a, True) - 1
                 e = _find(vals, n, b, True)
-                vals[i : e - 1] = vals[i + 1 : e]
+                _shift_down(vals, i, e - 1)
                 vals[e - 1] = b
             else:
                 i = _find(vals, n, a, False)
                 e = _find(vals, n, b, True)
-                vals[e + 1 : i + 1] = vals[e:i]
+                _shift_up(vals, e, i)
                 vals[e] = b
         elif a_in:
             i = _find(vals, n, a, False)
-            vals[i : n - 1] = vals[i + 1 : n]
+            _shift_down(vals, i, n - 1)
             n -= 1
         elif b_in:
             e = _find(vals, n, b, True)
-            vals[e + 1 : n + 1] = vals[e:n]
+            _shift_up(vals, e, n)
             vals[e] = b
             n += 1
         j += 1
     counts[0], counts[1] = n, above
-    return order.size
+    return key.size
+
+
+@nb.njit(inline="always", **_JIT)
+def _segment(s, t, strong, a, b, half_E, eps_max):
+    """``Σ t``, ``Σ t (eps_max − s)``, ``Σ E t²/2``, the strong part of the last and the
+    strong count over events ``[a, b)``.
+
+    Blocks of 128 events, each summed in 4 interleaved lanes (4 independent chains per
+    sum: the loop is not bound by the adder's latency), then the block sums: error
+    ~(32 + n/128)·ε, as good as numpy's pairwise sum for these sizes, and the same bits
+    on every machine (no reassociation is left to the compiler).
+    """
+    sum_t = work_t = energy = e_strong = 0.0
+    n_strong = 0
+    for c in range(a, b, 128):
+        e4 = min(c + 128, b)
+        t0 = t1 = t2 = t3 = w0 = w1 = w2 = w3 = 0.0
+        u0 = u1 = u2 = u3 = v0 = v1 = v2 = v3 = 0.0
+        j = c
+        while j + 4 <= e4:
+            x0, x1, x2, x3 = t[j], t[j + 1], t[j + 2], t[j + 3]
+            t0, t1, t2, t3 = t0 + x0, t1 + x1, t2 + x2, t3 + x3
+            w0 += x0 * (eps_max - s[j])
+            w1 += x1 * (eps_max - s[j + 1])
+            w2 += x2 * (eps_max - s[j + 2])
+            w3 += x3 * (eps_max - s[j + 3])
+            y0, y1, y2, y3 = half_E * x0 * x0, half_E * x1 * x1, half_E * x2 * x2, half_E * x3 * x3
+            u0, u1, u2, u3 = u0 + y0, u1 + y1, u2 + y2, u3 + y3
+            v0 += y0 * strong[j]
+            v1 += y1 * strong[j + 1]
+            v2 += y2 * strong[j + 2]
+            v3 += y3 * strong[j + 3]
+            j += 4
+        for r in range(j, e4):
+            x0 = t[r]
+            y0 = half_E * x0 * x0
+            t0 += x0
+            w0 += x0 * (eps_max - s[r])
+            u0 += y0
+            v0 += y0 * strong[r]
+        for r in range(c, e4):
+            n_strong += strong[r]
+        sum_t += (t0 + t1) + (t2 + t3)
+        work_t += (w0 + w1) + (w2 + w3)
+        energy += (u0 + u1) + (u2 + u3)
+        e_strong += (v0 + v1) + (v2 + v3)
+    return sum_t, work_t, energy, e_strong, n_strong
 
 
 @nb.njit(**_JIT)
-def chunk_sums(s, t, strong, half_E, eps_max):
-    """One pass over a chunk's events: ``energy = half_E t²``, ``energy · strong``, and
-    ``Σ t``, ``Σ t (eps_max − s)``, ``Σ energy``, the strong count.
+def chunk_reduce(s, t, strong, half_E, eps_max, grid, gorder, gsum, edges, bins, state):
+    """One pass over a chunk's time-ordered events for :func:`models.fbm.simulate`.
 
-    The sums add blocks of 128 events, then the block sums (error ~(128 + n/128)·ε, as
-    good as numpy's pairwise sum for these sizes).
+    Adds to ``state = [Σ t, Σ t (eps_max − s), Σ E t²/2, strong count, next grid point]``
+    (float64; the last two hold integers): ``gsum[gorder[g]]`` gets ``Σ t`` of the events
+    at strains ≤ ``grid[gorder[g]]`` once the run has passed that point (``gorder`` sorts
+    ``grid``), and ``bins`` the energy (row 0) and strong energy (row 1) of each strain bin
+    ``edges[k] ≤ s < edges[k + 1]`` (the last bin closed). ``grid`` and ``edges`` may be
+    empty. The chunk is cut where a grid point or bin edge falls (binary searches: the
+    strains are sorted) and each segment summed without tests (:func:`_segment`).
     """
     n = s.size
-    energy, e_strong = np.empty(n), np.empty(n)
-    sum_t = work_t = released = 0.0
-    n_strong = 0
-    for a in range(0, n, 128):
-        bt = bw = be = 0.0
-        for j in range(a, min(a + 128, n)):
-            tj = t[j]
-            e = half_E * tj * tj
-            energy[j] = e
-            e_strong[j] = e if strong[j] else 0.0
-            n_strong += strong[j]
-            bt += tj
-            bw += tj * (eps_max - s[j])
-            be += e
-        sum_t += bt
-        work_t += bw
-        released += be
-    return energy, e_strong, sum_t, work_t, released, n_strong
+    gp, ng, ne = np.int64(state[4]), grid.size, edges.size
+    # the bin of the events from position i on, and where it ends
+    k = np.searchsorted(edges, s[0], side="right") - 1 if ne else -1
+    if ne and k == ne - 1:
+        k = ne - 2 if s[0] == edges[ne - 1] else -1
+    i = 0
+    while i < n:
+        # next cut: a grid point passed by the chunk's last event, or the current bin's end
+        cut = n
+        if gp < ng and grid[gorder[gp]] < s[n - 1]:
+            cut = min(cut, np.searchsorted(s[:n], grid[gorder[gp]], side="right"))
+        if 0 <= k < ne - 1:
+            side_end = edges[k + 1]
+            e_pos = (np.searchsorted(s[:n], side_end, side="right") if k == ne - 2
+                     else np.searchsorted(s[:n], side_end, side="left"))
+            cut = min(cut, e_pos)
+        elif k < 0 and ne and s[i] < edges[0]:
+            cut = min(cut, np.searchsorted(s[:n], edges[0], side="left"))
+        d_t, d_w, d_e, d_s, d_n = _segment(s, t, strong, i, cut, half_E, eps_max)
+        state[0] += d_t
+        state[1] += d_w
+        state[2] += d_e
+        state[3] += d_n
+        if k >= 0:
+            bins[0, k] += d_e
+            bins[1, k] += d_s
+        i = cut
+        while gp < ng and grid[gorder[gp]] < s[n - 1] and \
+                np.searchsorted(s[:n], grid[gorder[gp]], side="right") <= i:
+            gsum[gorder[gp]] = state[0]
+            gp += 1
+        if i < n:  # the bin of event i
+            k = np.searchsorted(edges, s[i], side="right") - 1 if ne else -1
+            if ne and k == ne - 1:
+                k = ne - 2 if s[i] == edges[ne - 1] else -1
+    state[4] = gp

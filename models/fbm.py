@@ -67,12 +67,9 @@ from models._fbm_core import (
     FBMResult,
     FiberClass,
     Rule,
-    _bin_edges,
     _edges,
     _Params,
     _params,
-    _segment_sums,
-    _stress_from,
     _table,
     _Thresholds,
     lattice_side,
@@ -97,7 +94,8 @@ __all__ = [
 
 @dataclass(frozen=True, eq=False)
 class _Chunk:
-    """Columns of one chunk of events (the table is built only when wanted)."""
+    """Columns of one chunk of events (the table is built only when wanted): views of
+    buffers the bundle reuses, valid until the next chunk."""
 
     strain: np.ndarray
     fiber: np.ndarray
@@ -130,24 +128,33 @@ class _Bundle:
             self.scale, self.strict, c = p.range_factor, False, 1
         self.tracker = _kernels.RankTracker(self.scale * self.thr, c)
         self.cand = np.empty(N, dtype=np.int64)
-        self.rec = np.empty((self.target + self.target // 4 + 16, 4))
+        self.vbuf, self.nbuf = np.empty(N, dtype=np.int64), np.empty(N)  # one round's draws
+        self.mask = np.empty(N, dtype=np.uint8)
+        self._buffers(self.target + self.target // 4 + 16)
 
-    def _advance(self, hi: float, last: bool) -> int:
-        """Break everything failing below ``hi`` (≤ when ``last``); return the event count
-        (rows of ``self.rec``, in generation order)."""
+    def _buffers(self, rows: int) -> None:
+        """Event rows (:func:`models._fbm_kernels.advance`) and their sort keys."""
+        self.rec, self.key = np.empty((rows, 4)), np.empty(rows, dtype=np.uint64)
+
+    def _advance(self, lo: float, hi: float, last: bool) -> int:
+        """Break everything failing in ``[lo, hi)`` (``≤ hi`` when ``last``); return the
+        event count (rows of ``self.rec`` in generation order, keys in ``self.key``)."""
         p = self.p
-        m = _kernels.candidates(self.reset, self.thr, hi, last, self.cand)
+        m = _kernels.candidates(self.reset, self.thr, hi, last, self.cand, self.mask)
         n = 0
+        layout = _kernels.key_layout(lo, hi, self.rec.shape[0])
         while True:
             m, n, status = _kernels.advance(self.reset, self.thr, self.ctr, self.table, self.k,
                                             hi, last, self.draws.inv_m, p.lam, self.cand, m,
-                                            self.rec, n)
+                                            self.rec, n, self.vbuf, self.nbuf, self.key, *layout)
             if m == 0:
                 return n
-            if status == 0:  # the next round does not fit: a bigger buffer, same rows
-                rec = np.empty((2 * self.rec.shape[0] + m, 4))
-                rec[:n] = self.rec[:n]
-                self.rec = rec
+            if status == 0:  # the next round does not fit: bigger buffers, same rows
+                rec = self.rec
+                self._buffers(2 * rec.shape[0] + m)
+                self.rec[:n] = rec[:n]
+                layout = _kernels.key_layout(lo, hi, self.rec.shape[0])
+                _kernels.fill_keys(self.rec, self.key, n, *layout)
             else:  # a fiber needs a draw beyond the table's last column
                 fiber = int(self.cand[status - 1])
                 self.table = self.draws.columns(int(self.k[fiber]) + 2, fiber)
@@ -159,12 +166,14 @@ class _Bundle:
         while eps < p.eps_max:
             last = eps + width >= p.eps_max
             hi = p.eps_max if last else eps + width
-            n = self._advance(hi, last)
+            n = self._advance(eps, hi, last)
             if n:
-                key, b = _kernels.time_keys(self.rec, n)
+                key = self.key[:n]
                 key.sort()  # numpy's sort of uint64 keys: one call, no argsort
-                order = _kernels.time_order(key, b, self.rec)
-                yield _Chunk(*self.tracker.classify(order, self.rec, self.scale, self.strict))
+                b = _kernels.key_layout(eps, hi, self.rec.shape[0])[2]
+                _kernels.settle_ties(key, b, self.rec)
+                yield _Chunk(*self.tracker.classify(key, int(b), self.rec, self.scale,
+                                                    self.strict))
             # Aim the next chunk at the target number of events.
             width *= min(max(self.target / max(n, 1), 0.25), 2.0)
             eps = hi
@@ -247,41 +256,32 @@ def simulate(
     grid = None if strain_grid is None else finite_array("strain_grid", strain_grid, ndim=1)
     edges = None if energy_edges is None else _edges(energy_edges)
     bundle = _bundle(p, rng, thresholds, chunk_events)
-    kept, n_ev, n_strong = [], 0, 0
-    sum_t, released, work_t = 0.0, 0.0, 0.0
-    stress_g = None if grid is None else np.empty(grid.size)
-    bins = None if edges is None else np.zeros((2, edges.size - 1))
-    eps_prev = -np.inf
+    kept, n_ev = [], 0
+    g = np.empty(0) if grid is None else grid
+    gorder = np.argsort(g, kind="stable")
+    gsum = np.zeros(g.size)  # Σ t of the events at strains ≤ each grid point
+    e = np.empty(0) if edges is None else edges
+    bins = np.zeros((2, max(e.size - 1, 0)))
+    state = np.zeros(5)  # Σ t, Σ t (eps_max − s), released, strong count, next grid point
     for ch in bundle.chunks():
-        s, t, strong = ch.strain, ch.threshold, ch.strong
         # One compiled pass (not np.dot, which OpenBLAS threads: milliseconds per call on a
         # busy machine, and last bits that depend on the thread count).
-        energy, e_strong, d_t, d_w, d_e, d_strong = _kernels.chunk_sums(
-            s, t, strong, 0.5 * p.E, p.eps_max)
-        if grid is not None:
-            sel = (grid >= eps_prev) & (grid < s[-1])
-            stress_g[sel] = _stress_from(s, t, grid[sel], N=p.N, E=p.E, base_sum=sum_t)
-        if bins is not None:
-            pos = _bin_edges(s, edges)
-            bins[0] += _segment_sums(energy, pos)
-            bins[1] += _segment_sums(e_strong, pos)
-        sum_t += d_t
-        work_t += d_w
-        released += d_e
-        n_ev += s.size
-        n_strong += int(d_strong)
-        eps_prev = float(s[-1])
+        _kernels.chunk_reduce(ch.strain, ch.threshold, ch.strong, 0.5 * p.E, p.eps_max,
+                              g, gorder, gsum, e, bins, state)
+        n_ev += ch.strain.size
         if keep_events:
-            kept.append(_table(p, s, ch.fiber, t, strong))
-    if grid is not None:
-        sel = grid >= eps_prev
-        stress_g[sel] = p.E * (p.N * grid[sel] - sum_t)
+            kept.append(_table(p, ch.strain, ch.fiber, ch.threshold, ch.strong))
+    sum_t, work_t, released = state[:3]
+    gsum[gorder[int(state[4]):]] = sum_t  # grid points after the last event
+    stress_g = None if grid is None else p.E * (p.N * grid - gsum)
     events = (np.concatenate(kept) if kept else np.empty(0, EVENT_DTYPE)) if keep_events else None
     work = p.E * (0.5 * p.N * p.eps_max**2 - work_t)
     return FBMResult(
         N=p.N, m=p.m, lam=p.lam, E=p.E, eps_max=p.eps_max, rule=p.rule,
         strong_fraction=p.strong_fraction, range_factor=p.range_factor, side=p.side,
-        events=events, n_events=n_ev, n_strong=n_strong, released_energy=released, work=work,
+        events=events, n_events=n_ev, n_strong=int(state[3]), released_energy=float(released),
+        work=float(work),
         reset_strain=bundle.reset, threshold=bundle.thr, strain_grid=grid,
-        stress_on_grid=stress_g, energy_edges=edges, energy_on_bins=bins,
+        stress_on_grid=stress_g, energy_edges=edges,
+        energy_on_bins=None if edges is None else bins,
     )

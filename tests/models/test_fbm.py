@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 
+import numba as nb
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -134,7 +135,7 @@ def test_rank_tracker_matches_brute_force(data):
     finally:
         _fbm_kernels.band_size = old
     rec = np.column_stack([np.arange(1.0, k + 1), fib, q, new])
-    s, f, t, strong = tracker.classify(np.arange(k), rec, scale, strict)
+    s, f, t, strong = tracker.classify(np.arange(k, dtype=np.uint64), 63, rec, scale, strict)
     np.testing.assert_array_equal(strong, expect)
     np.testing.assert_array_equal(s, rec[:, 0])
     np.testing.assert_array_equal(f, fib)
@@ -344,6 +345,40 @@ def test_lattice_positions():
     np.testing.assert_array_equal(ev["iy"], ev["fiber"] // 317)
     assert fbm.lattice_side(19_600) == 140
     assert fbm.lattice_side(1225) == 35
+
+
+def _ulp_error(x, got):
+    """|got − ln x| in units of the last place of ln x, against an 80-bit long-double log."""
+    ref = np.log(x.astype(np.longdouble))
+    return np.abs((got.astype(np.longdouble) - ref) / np.spacing(np.abs(got)).astype(np.longdouble))
+
+
+def test_branch_free_log_is_within_one_ulp():
+    # The hand-written fdlibm log every threshold goes through, against long double: < 1 ulp
+    # (fdlibm's own bound; the C library's is 0.5–1 ulp). Random u in the unit interval,
+    # every binade down to 2⁻⁵², both sides of each √2/2 switch, and the end points.
+    rng = np.random.default_rng(3)
+    u = np.concatenate([
+        rng.random(200_000),
+        np.ldexp(1.0 + rng.random(100_000), -rng.integers(1, 53, 100_000)),
+        np.nextafter(np.ldexp(math.sqrt(0.5), -np.arange(0, 52)), 0.0),
+        np.nextafter(np.ldexp(math.sqrt(0.5), -np.arange(0, 52)), 1.0),
+        [2.0**-52, 1.0 - 2.0**-53, 0.5, 0.25],
+    ])
+    u = u[(u > 0) & (u < 1)]
+    got = _log_many(u)  # a vectorized loop
+    assert float(_ulp_error(u, got).max()) < 1.0
+    # The scalar code gives the same bits as the vectorized loop (no reassociation).
+    one = np.array([_fbm_kernels.log_normal(float(x)) for x in u[::200]])
+    np.testing.assert_array_equal(one, got[::200])
+
+
+@nb.njit
+def _log_many(u):
+    out = np.empty_like(u)
+    for i in range(u.size):
+        out[i] = _fbm_kernels.log_normal(u[i])
+    return out
 
 
 def test_default_thresholds_are_weibull_and_independent():
