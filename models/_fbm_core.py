@@ -207,7 +207,7 @@ class FBMResult:
     def stored_energy(self) -> float:
         """Elastic energy held by the fibers at ``eps_max``, ``Σ E a_i²/2``."""
         a = self.carried_strain
-        return float(0.5 * self.E * np.dot(a, a))
+        return float(0.5 * self.E * np.sum(a * a))  # not np.dot: see _result_from_events
 
     def _need_events(self, what: str) -> np.ndarray:
         if self.events is None:
@@ -293,6 +293,8 @@ def _result_from_events(p: _Params, events: np.ndarray, reset: np.ndarray,
         strong_fraction=p.strong_fraction, range_factor=p.range_factor, side=p.side,
         events=events, n_events=events.size, n_strong=int(np.count_nonzero(events["strong"])),
         released_energy=float(events["energy"].sum()),
-        work=p.E * (0.5 * p.N * p.eps_max**2 - float(np.dot(t, p.eps_max - s))),
+        # np.sum (pairwise), not np.dot: OpenBLAS's dot starts a thread pool whose
+        # spinning threads then take CPU from whatever runs next (measured 2x slower).
+        work=p.E * (0.5 * p.N * p.eps_max**2 - float(np.sum(t * (p.eps_max - s)))),
         reset_strain=reset, threshold=thr,
     )

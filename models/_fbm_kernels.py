@@ -47,6 +47,7 @@ once per simulation and reused by every chunk.
 from __future__ import annotations
 
 import math
+import struct
 
 import numba as nb
 import numpy as np
@@ -82,6 +83,12 @@ _S11, _S27, _S30, _S31 = np.uint64(11), np.uint64(27), np.uint64(30), np.uint64(
 _ONE = np.uint64(1)
 
 _JIT = {"cache": True, "nogil": True, "error_model": "numpy"}
+_F64 = struct.Struct("<d")
+
+
+def _bits_of(x: float) -> int:
+    """The IEEE-754 bits of a float as a Python int (cheaper per call than numpy scalars)."""
+    return int.from_bytes(_F64.pack(x), "little")
 _S12 = np.uint64(12)
 _HALF_ULP = 2.220446049250313e-16  # 2⁻⁵²
 
@@ -322,10 +329,10 @@ def time_key(s: float, row: int, lo_bits: np.uint64, shift: np.uint64, b: np.uin
 def key_layout(lo: float, hi: float, rows: int) -> tuple[np.uint64, np.uint64, np.uint64]:
     """``(lo_bits, shift, b)`` of :func:`time_key` for strains in ``[lo, hi]`` (≥ 0) and
     row indices below ``rows``: ``b`` bits for the row, the strain span cut to the rest."""
-    lo_bits = np.float64(lo).view(np.uint64)
-    span = int(np.float64(hi).view(np.uint64) - lo_bits)
+    lo_bits = _bits_of(lo)
+    span = _bits_of(hi) - lo_bits
     b = max((rows - 1).bit_length(), 1)
-    return lo_bits, np.uint64(max(span.bit_length() - (64 - b), 0)), np.uint64(b)
+    return np.uint64(lo_bits), np.uint64(max(span.bit_length() - (64 - b), 0)), np.uint64(b)
 
 
 @nb.njit(**_JIT)
@@ -441,19 +448,35 @@ class RankTracker:
             self.vals = vals
 
 
+@intrinsic
+def _move(typingctx, arr, dst, src, count):
+    """``arr[dst:dst + count] = arr[src:src + count]`` for a contiguous 1-D array, overlap
+    allowed (LLVM's ``memmove``). Why: numba copies overlapping slices through a
+    temporary (~1 µs), and an element loop here ran at ~2 cycles per value — the band's
+    shifts were its main cost."""
+    def codegen(context, builder, signature, args):
+        aryty = signature.args[0]
+        ary = context.make_array(aryty)(context, builder, args[0])
+        d = cgutils.get_item_pointer(context, builder, aryty, ary, [args[1]])
+        s = cgutils.get_item_pointer(context, builder, aryty, ary, [args[2]])
+        cgutils.raw_memmove(builder, d, s, args[3], aryty.dtype.bitwidth // 8)
+        return context.get_dummy_value()
+
+    return types.void(arr, types.intp, types.intp, types.intp), codegen
+
+
 @nb.njit(inline="always", **_JIT)
 def _shift_down(vals, a, b):
-    """``vals[a:b] = vals[a + 1:b + 1]`` in place (a numba slice copy between overlapping
-    views allocates a temporary: ~1 µs, the band's main cost before)."""
-    for i in range(a, b):
-        vals[i] = vals[i + 1]
+    """``vals[a:b] = vals[a + 1:b + 1]`` in place."""
+    if b > a:
+        _move(vals, a, a + 1, b - a)
 
 
 @nb.njit(inline="always", **_JIT)
 def _shift_up(vals, a, b):
     """``vals[a + 1:b + 1] = vals[a:b]`` in place."""
-    for i in range(b, a, -1):
-        vals[i] = vals[i - 1]
+    if b > a:
+        _move(vals, a + 1, a, b - a)
 
 
 @nb.njit(**_JIT)
@@ -661,12 +684,15 @@ def _segment(s, t, strong, a, b, half_E, eps_max):
     """``Σ t``, ``Σ t (eps_max − s)``, ``Σ E t²/2``, the strong part of the last and the
     strong count over events ``[a, b)``.
 
-    Blocks of 128 events, each summed in 4 interleaved lanes (4 independent chains per
-    sum: the loop is not bound by the adder's latency), then the block sums: error
-    ~(32 + n/128)·ε, as good as numpy's pairwise sum for these sizes, and the same bits
-    on every machine (no reassociation is left to the compiler).
+    Blocks of 128 events, each summed in 4 interleaved lanes (independent chains: the
+    loop is not bound by the adder's latency), then the block sums: error ~(32 +
+    n/128)·ε, as good as numpy's pairwise sum here, and the same bits on every machine
+    (no reassociation is left to the compiler). Per event it sums t, t·s and t² (and t²
+    of the strong ones); ``Σ t (eps_max − s) = eps_max Σ t − Σ t s`` per block, whose
+    terms are all ≥ 0 with ``eps_max − s`` ≥ 0, so the difference loses at most a few
+    bits when every s is near eps_max.
     """
-    sum_t = work_t = energy = e_strong = 0.0
+    sum_t = work_t = sq = sq_strong = 0.0
     n_strong = 0
     for c in range(a, b, 128):
         e4 = min(c + 128, b)
@@ -676,31 +702,29 @@ def _segment(s, t, strong, a, b, half_E, eps_max):
         while j + 4 <= e4:
             x0, x1, x2, x3 = t[j], t[j + 1], t[j + 2], t[j + 3]
             t0, t1, t2, t3 = t0 + x0, t1 + x1, t2 + x2, t3 + x3
-            w0 += x0 * (eps_max - s[j])
-            w1 += x1 * (eps_max - s[j + 1])
-            w2 += x2 * (eps_max - s[j + 2])
-            w3 += x3 * (eps_max - s[j + 3])
-            y0, y1, y2, y3 = half_E * x0 * x0, half_E * x1 * x1, half_E * x2 * x2, half_E * x3 * x3
+            w0, w1 = w0 + x0 * s[j], w1 + x1 * s[j + 1]
+            w2, w3 = w2 + x2 * s[j + 2], w3 + x3 * s[j + 3]
+            y0, y1, y2, y3 = x0 * x0, x1 * x1, x2 * x2, x3 * x3
             u0, u1, u2, u3 = u0 + y0, u1 + y1, u2 + y2, u3 + y3
-            v0 += y0 * strong[j]
-            v1 += y1 * strong[j + 1]
-            v2 += y2 * strong[j + 2]
-            v3 += y3 * strong[j + 3]
+            v0 += y0 if strong[j] else 0.0
+            v1 += y1 if strong[j + 1] else 0.0
+            v2 += y2 if strong[j + 2] else 0.0
+            v3 += y3 if strong[j + 3] else 0.0
             j += 4
         for r in range(j, e4):
             x0 = t[r]
-            y0 = half_E * x0 * x0
             t0 += x0
-            w0 += x0 * (eps_max - s[r])
-            u0 += y0
-            v0 += y0 * strong[r]
+            w0 += x0 * s[r]
+            u0 += x0 * x0
+            v0 += x0 * x0 if strong[r] else 0.0
         for r in range(c, e4):
             n_strong += strong[r]
-        sum_t += (t0 + t1) + (t2 + t3)
-        work_t += (w0 + w1) + (w2 + w3)
-        energy += (u0 + u1) + (u2 + u3)
-        e_strong += (v0 + v1) + (v2 + v3)
-    return sum_t, work_t, energy, e_strong, n_strong
+        bt = (t0 + t1) + (t2 + t3)
+        sum_t += bt
+        work_t += eps_max * bt - ((w0 + w1) + (w2 + w3))
+        sq += (u0 + u1) + (u2 + u3)
+        sq_strong += (v0 + v1) + (v2 + v3)
+    return sum_t, work_t, half_E * sq, half_E * sq_strong, n_strong
 
 
 @nb.njit(**_JIT)
