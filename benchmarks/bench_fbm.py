@@ -38,11 +38,13 @@ M, LAM, EPS = 2.0, 1.0, 5.0
 
 
 def _timed(func, *args, **kw):
-    """``(result, CPU seconds)``: the code timed is single-threaded numpy, and CPU time is
-    not inflated when other processes share the machine (wall time is)."""
-    t0 = time.process_time()
+    """``(result, CPU seconds of this thread)``: the code timed is single-threaded, and a
+    thread's CPU time is inflated neither by other processes sharing the machine (wall
+    time is) nor by idle-spinning BLAS worker threads of this process (process time is:
+    one ``np.dot`` anywhere before made every later timing ~2x longer)."""
+    t0 = time.thread_time()
     out = func(*args, **kw)
-    return out, time.process_time() - t0
+    return out, time.thread_time() - t0
 
 
 def _run(N: int, rule: str, repeats: int):
@@ -97,11 +99,11 @@ import numpy as np
 sys.path.insert(0, {repo!r})
 from benchmarks._common import peak_rss_mb
 from models import fbm
-t0 = time.process_time()
+t0 = time.thread_time()
 res = fbm.simulate({N}, m=2.0, lam=1.0, eps_max=5.0, rule={rule!r}, keep_events=False,
                    strain_grid=np.linspace(0, 5, 501), energy_edges=np.linspace(0, 5, 101),
                    rng=np.random.default_rng(1))
-dt = time.process_time() - t0
+dt = time.thread_time() - t0
 print(res.n_events, res.n_strong, dt, peak_rss_mb())
 """
 
@@ -203,7 +205,9 @@ def main(quick: bool = False) -> str:
         "### Exact event-driven simulation vs the literal procedure",
         "",
         f"m = 2, λ = 1, ε ≤ 5, on-the-fly stress (501 strains) and energy bins (100); CPU "
-        f"time, best of 3 runs for N ≤ 10⁵ (both simulations), compiled kernels loaded before "
+        f"time of the timing thread (both simulations are single-threaded; process time would "
+        f"also count OpenBLAS's idle-spinning pool, started by any earlier `np.dot`: measured "
+        f"2× on the exact run), best of 3 runs for N ≤ 10⁵, compiled kernels loaded before "
         f"timing (their one-off cost is the last table). The literal procedure is the "
         f"paper's steps in plain numpy, per event: `np.argmin` over the N next-failure "
         f"strains (step 2), one O(N) scan to classify (count of thresholds above t, or their "
@@ -212,8 +216,9 @@ def main(quick: bool = False) -> str:
         f"first ~{n_lit} breaks and extrapolated to the full run's event count (its cost per "
         "event does not depend on ε). Goal: exact / literal ≥ 1000× at N = 10⁵. The exact "
         "simulation's inner loops are compiled (numba, `models/_fbm_kernels.py`): chunk "
-        "advance in rounds, a packed-key sort, and a rank tracker that keeps the strong/weak "
-        "boundary in a sorted band of values.",
+        "advance in rounds with vectorized threshold draws, a packed-key sort, a prefetching "
+        "time-ordered pass with a rank tracker that keeps the strong/weak boundary in a "
+        "sorted band of values, and one reduction pass per chunk.",
         "",
         t_table,
         "",
