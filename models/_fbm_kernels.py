@@ -79,7 +79,7 @@ __all__ = [
 GOLDEN = np.uint64(0x9E3779B97F4A7C15)
 GOLDEN2 = np.uint64(2 * 0x9E3779B97F4A7C15 % 2**64)  # 2·golden modulo 2⁶⁴
 _M1, _M2 = np.uint64(0xBF58476D1CE4E5B9), np.uint64(0x94D049BB133111EB)
-_S11, _S27, _S30, _S31 = np.uint64(11), np.uint64(27), np.uint64(30), np.uint64(31)
+_S27, _S30, _S31 = np.uint64(27), np.uint64(30), np.uint64(31)
 _ONE = np.uint64(1)
 
 _JIT = {"cache": True, "nogil": True, "error_model": "numpy"}
@@ -89,32 +89,30 @@ _F64 = struct.Struct("<d")
 def _bits_of(x: float) -> int:
     """The IEEE-754 bits of a float as a Python int (cheaper per call than numpy scalars)."""
     return int.from_bytes(_F64.pack(x), "little")
+
+
 _S12 = np.uint64(12)
 _HALF_ULP = 2.220446049250313e-16  # 2⁻⁵²
 
 
-@intrinsic
-def _f2u(typingctx, x):
-    """The IEEE-754 bits of a float64 as a uint64 (an LLVM bitcast, vectorizable)."""
-    if x != types.float64:
-        return None
+def _bitcast(src, dst):
+    """An intrinsic reinterpreting a ``src`` scalar's bits as ``dst`` (an LLVM bitcast:
+    free, and vectorizable, unlike a round trip through an array view)."""
+    @intrinsic
+    def cast(typingctx, x):
+        if x != src:
+            return None
 
-    def codegen(context, builder, signature, args):
-        return builder.bitcast(args[0], context.get_value_type(types.uint64))
+        def codegen(context, builder, signature, args):
+            return builder.bitcast(args[0], context.get_value_type(dst))
 
-    return types.uint64(types.float64), codegen
+        return dst(src), codegen
+
+    return cast
 
 
-@intrinsic
-def _u2f(typingctx, x):
-    """The float64 whose IEEE-754 bits are the uint64 ``x``."""
-    if x != types.uint64:
-        return None
-
-    def codegen(context, builder, signature, args):
-        return builder.bitcast(args[0], context.get_value_type(types.float64))
-
-    return types.float64(types.uint64), codegen
+_f2u = _bitcast(types.float64, types.uint64)  # a float64's IEEE-754 bits
+_u2f = _bitcast(types.uint64, types.float64)  # the float64 with these bits
 
 
 @intrinsic
