@@ -133,8 +133,11 @@ class _Bundle:
         self._buffers(self.target + self.target // 4 + 16)
 
     def _buffers(self, rows: int) -> None:
-        """Event rows (:func:`models._fbm_kernels.advance`) and their sort keys."""
-        self.rec, self.key = np.empty((rows, 4)), np.empty(rows, dtype=np.uint64)
+        """Event rows (:func:`models._fbm_kernels.advance`) and their sort keys. The rows
+        start on a 64-byte boundary, so that each 32-byte row lies in one cache line (numpy
+        gives 16-byte alignment: every other row straddled two, and the time-ordered pass
+        fetched both)."""
+        self.rec, self.key = _aligned((rows, 4)), np.empty(rows, dtype=np.uint64)
 
     def _advance(self, lo: float, hi: float, last: bool) -> int:
         """Break everything failing in ``[lo, hi)`` (``≤ hi`` when ``last``); return the
@@ -177,6 +180,15 @@ class _Bundle:
             # Aim the next chunk at the target number of events.
             width *= min(max(self.target / max(n, 1), 0.25), 2.0)
             eps = hi
+
+
+def _aligned(shape: tuple[int, int], align: int = 64) -> np.ndarray:
+    """An uninitialised float64 array of ``shape`` whose data start on an ``align``-byte
+    boundary."""
+    n = shape[0] * shape[1]
+    raw = np.empty(n + align // 8)
+    skip = (-raw.ctypes.data % align) // 8
+    return raw[skip : skip + n].reshape(shape)
 
 
 def iter_events(
