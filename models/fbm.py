@@ -170,15 +170,22 @@ class _Bundle:
             last = eps + width >= p.eps_max
             hi = p.eps_max if last else eps + width
             n = self._advance(eps, hi, last)
+            rate = 0.0  # events per unit strain at the chunk's end
             if n:
                 key = self.key[:n]
                 key.sort()  # numpy's sort of uint64 keys: one call, no argsort
                 b = _kernels.key_layout(eps, hi, self.rec.shape[0])[2]
                 _kernels.settle_ties(key, b, self.rec)
-                yield _Chunk(*self.tracker.classify(key, int(b), self.rec, self.scale,
-                                                    self.strict))
-            # Aim the next chunk at the target number of events.
-            width *= min(max(self.target / max(n, 1), 0.25), 2.0)
+                ch = _Chunk(*self.tracker.classify(key, int(b), self.rec, self.scale,
+                                                   self.strict))
+                yield ch
+                # The rate over the chunk's last quarter: in the transient it still
+                # grows (×2 across the first chunk), and the mean rate overshot the next.
+                q = hi - 0.25 * (hi - eps)
+                tail = n - int(np.searchsorted(ch.strain, q))
+                rate = tail / (hi - q) if tail >= 64 else n / (hi - eps)
+            # Aim the next chunk at the target number of events (buffers sized for it).
+            width = min(max(self.target / rate, 0.25 * width), 2.0 * width) if rate else 2 * width
             eps = hi
 
 
