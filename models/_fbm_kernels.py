@@ -31,9 +31,9 @@ Every kernel is exact (no approximation is made anywhere):
     is ``q ≥ B`` for ``>`` and ``q > B`` for ``≥``. ``B`` is tracked in a sorted band of
     the values around it; each event replaces one value, so ``B`` moves by at most one
     rank, and the band is rebuilt from all current values only when ``B`` leaves it.
-:func:`chunk_reduce`
-    The running sums, stress grid and energy bins of :func:`models.fbm.simulate`, in one
-    pass per chunk.
+:class:`Reductions`
+    The running sums, stress grid and energy bins of :func:`models.fbm.simulate`, added
+    by :func:`classify` as it goes (no pass over the events afterwards).
 
 Threshold values use only IEEE-754 arithmetic (the logarithm is fdlibm's algorithm written
 out, not the C library's) and, for m ∉ {1, 2}, the C library's ``pow``: for m = 1 and 2
@@ -60,10 +60,10 @@ __all__ = [
     "GOLDEN",
     "GOLDEN2",
     "RankTracker",
+    "Reductions",
     "advance",
     "band_size",
     "candidates",
-    "chunk_reduce",
     "classify",
     "fiber_keys",
     "fill_keys",
@@ -72,6 +72,7 @@ __all__ = [
     "log_normal",
     "mix",
     "settle_ties",
+    "strain_key",
     "time_key",
     "weibull_from_bits",
 ]
@@ -333,6 +334,12 @@ def key_layout(lo: float, hi: float, rows: int) -> tuple[np.uint64, np.uint64, n
     return np.uint64(lo_bits), np.uint64(max(span.bit_length() - (64 - b), 0)), np.uint64(b)
 
 
+def strain_key(s: float, lo_bits: np.uint64, shift: np.uint64, b: np.uint64) -> np.uint64:
+    """The smallest :func:`time_key` of an event at strain ``s`` (row 0): keys below it
+    are of strains below ``s`` (and some equal to it, within the cut)."""
+    return np.uint64(((_bits_of(s) - int(lo_bits)) >> int(shift)) << int(b))
+
+
 @nb.njit(**_JIT)
 def fill_keys(rec, key, n, lo_bits, shift, b):
     """``key[j] = time_key(rec[j, 0], j)`` for rows j < n (after a change of layout)."""
@@ -420,30 +427,39 @@ class RankTracker:
     def rebuilds(self) -> int:
         return int(self.counts[2])
 
-    def classify(self, key: np.ndarray, b: int, rec: np.ndarray, scale: float, strict: bool):
+    def classify(self, key: np.ndarray, b: int, rec: np.ndarray, scale: float, strict: bool,
+                 sums: Reductions | None = None, write: bool = True):
         """Time-ordered ``(strain, fiber, threshold, strong)`` of a chunk generated in
         another order: rows ``rec`` of :func:`advance` taken in the order of ``key & (2^b −
         1)`` (``key``: uint64, sorted and settled keys of :func:`time_key`, or row indices
-        with b = 63); see :func:`classify`. The arrays are views of buffers the tracker
-        reuses: valid until the next call (fresh pages cost ~1 ns per event per array)."""
+        with b = 63); see :func:`classify`. The sums go to ``sums``. The arrays are views
+        of buffers the tracker reuses, valid until the next call; None unless ``write``."""
         n_ev = key.size
         low = (np.uint64(1) << np.uint64(b)) - np.uint64(1)
-        if self._out is None or self._out[0].size < n_ev:
+        if sums is None:
+            sums = Reductions(None, None, 0.5, 0.0)
+        if write and (self._out is None or self._out[0].size < n_ev):
             size = max(n_ev, 2 * (0 if self._out is None else self._out[0].size))
             self._out = (np.empty(size), np.empty(size, dtype=np.int64), np.empty(size),
                          np.empty(size, dtype=np.bool_))
-        s, f, t, strong = (a[:n_ev] for a in self._out)
+        out = (a[:n_ev] for a in self._out) if write else (_NONE_F, _NONE_I, _NONE_F, _NONE_B)
+        s, f, t, strong = out
         j = 0
         while True:
             j = classify(key, low, rec, scale, strict, self.c, self.K, self.cur, self.vals,
-                         self.edges, self.counts, s, f, t, strong, j)
+                         self.edges, self.counts, s, f, t, strong, j, write, sums.red,
+                         sums.gcut, sums.gorder, sums.gsum, sums.ecut, sums.bins, sums.half_E,
+                         sums.eps_max)
             if j == n_ev:
-                return s, f, t, strong
+                return (s, f, t, strong) if write else None
             # The band outgrew its buffer (dense or equal values): grow it and resume at
             # event j, which the kernel left untouched.
             vals = np.empty(2 * self.vals.size)
             vals[: self.vals.size] = self.vals
             self.vals = vals
+
+
+_NONE_F, _NONE_I, _NONE_B = np.empty(0), np.empty(0, dtype=np.int64), np.empty(0, dtype=np.bool_)
 
 
 @intrinsic
@@ -580,83 +596,169 @@ def _rebuild(cur, c, K, vals, edges, counts, up):
     return True
 
 
-@nb.njit(**_JIT)
-def _commit(rec, g, j, t, a, b, bound, strict, hi, above, cur, s_o, f_o, t_o, strong_o):
-    """Event j (row g): write its columns and class against ``bound``, replace the
-    breaking value ``a`` by ``b`` in ``cur``; return the new count above the band."""
-    fib = np.int64(rec[g, 1])
-    s_o[j], f_o[j], t_o[j] = rec[g, 0], fib, t
-    strong_o[j] = (t >= bound) if strict else (t > bound)
-    cur[fib] = b
-    return above + np.int64(b > hi) - np.int64(a > hi)
-
-
 _AHEAD = 16  # rows prefetched ahead by the time-ordered pass (8–32 measured alike)
+_BLOCK = 128  # events per partial sum of the reductions
+
+
+class Reductions:
+    """Running sums of a simulation, added by :func:`classify` event by event in time
+    order, so that no pass over the chunk's events is needed afterwards.
+
+    ``red = [Σ t, Σ t (eps_max − s), Σ E t²/2, strong count, next grid point, next edge]``
+    (float64; the last three hold integers). A grid point g gets ``Σ t`` of the events at
+    strains ≤ g (``gsum``, in the grid's order) when the first event at a strain > g
+    arrives: ``gcut`` holds the sorted points nudged to the next float up, so that the
+    test is ``s ≥ cut`` as for the bin edges ``ecut`` (the last nudged up too: the last bin
+    is closed). ``bins`` holds the energy (row 0) and strong energy (row 1) per bin.
+    Partial sums of up to 128 events are added to the totals (and to their bin), so the
+    error is ~(128 + n/128)·ε, as good as numpy's pairwise sum for these sizes.
+    """
+
+    def __init__(self, grid: np.ndarray | None, edges: np.ndarray | None, half_E: float,
+                 eps_max: float):
+        g = np.empty(0) if grid is None else np.asarray(grid, dtype=float)
+        self.gorder = np.argsort(g, kind="stable")
+        self.gcut = np.nextafter(g[self.gorder], np.inf)
+        self.gsum = np.zeros(g.size)
+        e = np.empty(0) if edges is None else np.asarray(edges, dtype=float)
+        self.ecut = e.copy()
+        if e.size:
+            self.ecut[-1] = np.nextafter(e[-1], np.inf)
+        self.bins = np.zeros((2, max(e.size - 1, 0)))
+        self.red = np.zeros(6)
+        self.half_E, self.eps_max = float(half_E), float(eps_max)
+
+    def finish(self) -> None:
+        """Give the grid points after the last event the final ``Σ t``."""
+        self.gsum[self.gorder[int(self.red[4]):]] = self.red[0]
+
+
+@nb.njit(inline="always", **_JIT)
+def _flush(pt, pw, pu, pv, k, red, bins, half_E, eps_max):
+    """Add partial sums (Σ t, Σ t s, Σ t², Σ t² of strong) to the totals and to bin k."""
+    red[0] += pt
+    red[1] += eps_max * pt - pw  # Σ t (eps_max − s): all terms ≥ 0, a few bits lost at most
+    red[2] += half_E * pu
+    if k >= 0:
+        bins[0, k] += half_E * pu
+        bins[1, k] += half_E * pv
 
 
 @nb.njit(**_JIT)
 def _quiet_run(key, low, rec, scale, strict, c, cur, vals, lo, hi, n, above, s_o, f_o, t_o,
-               strong_o, start):
-    """Events from ``j`` on while neither the removed nor the inserted value falls in the
-    band and the boundary stays in it (the band and ``n`` do not change, so this loop
-    holds no band code: it runs ~3x faster). Returns ``(j, above)`` at the first event
-    that needs the band."""
+               strong_o, start, stop, cut, write, pt, pw, pu, pv, nst):
+    """Events ``start`` to ``stop − 1`` while neither the removed nor the inserted value
+    falls in the band, the boundary stays in it and no grid point or bin edge (``cut``)
+    is reached: the band and ``n`` do not change, so this loop holds no band code (it
+    runs ~3x faster). Returns ``(j, above, partial sums)`` at the first event that needs
+    more, or at ``stop``."""
     last = key.size - 1
-    for j in range(start, key.size):
+    for j in range(start, stop):
         g = np.int64(key[j] & low)
         _prefetch(rec, np.int64(key[min(j + _AHEAD, last)] & low))
-        t, new = rec[g, 2], rec[g, 3]
+        s, t, new = rec[g, 0], rec[g, 2], rec[g, 3]
         a = scale * t  # == cur[fiber]: no read of cur needed
         b = scale * new
         r = c - above
-        if (r < 1) | (r > n) | ((a > lo) & (a <= hi)) | ((b > lo) & (b <= hi)):
-            return j, above
-        above = _commit(rec, g, j, t, a, b, vals[n - r], strict, hi, above, cur, s_o, f_o, t_o,
-                        strong_o)
-    return key.size, above
+        if (r < 1) | (r > n) | ((a > lo) & (a <= hi)) | ((b > lo) & (b <= hi)) | (s >= cut):
+            return j, above, pt, pw, pu, pv, nst
+        bound = vals[n - r]
+        strong = (t >= bound) if strict else (t > bound)
+        fib = np.int64(rec[g, 1])
+        if write:
+            s_o[j], f_o[j], t_o[j], strong_o[j] = s, fib, t, strong
+        cur[fib] = b
+        above += np.int64(b > hi) - np.int64(a > hi)
+        y = t * t
+        pt += t
+        pw += t * s
+        pu += y
+        pv += y if strong else 0.0
+        nst += strong
+    return stop, above, pt, pw, pu, pv, nst
 
 
 @nb.njit(**_JIT)
 def classify(key, low, rec, scale, strict, c, K, cur, vals, edges, counts, s_o, f_o, t_o,
-             strong_o, start):
-    """Time order and strong flags of a chunk; the band state persists across chunks.
+             strong_o, start, write, red, gcut, gorder, gsum, ecut, bins, half_E, eps_max):
+    """Time order, strong flags and reductions of a chunk; the band state and the sums
+    (:class:`Reductions`: ``red``, ``gcut`` … ``bins``) persist across chunks.
 
     Event ``j`` (row ``key[j] & low`` of ``rec``: keys sorted and settled, or any row
-    indices) queries its threshold ``t`` against ``B``,
-    the ``c``-th largest of the current values ``cur`` (``scale ×`` thresholds, the
-    breaking one included), then replaces the breaking value ``scale × t`` by
-    ``scale × new``. Strong: ``t ≥ B`` (``strict``: fewer than c values ``>`` t) or
-    ``t > B`` (fewer than c values ``≥`` t). Starts at event ``start``; returns the
-    number of events done — fewer than all when the band needs a bigger ``vals`` (that
-    event is left untouched).
+    indices) queries its threshold ``t`` against ``B``, the ``c``-th largest of the
+    current values ``cur`` (``scale ×`` thresholds, the breaking one included), then
+    replaces the breaking value ``scale × t`` by ``scale × new``. Strong: ``t ≥ B``
+    (``strict``: fewer than c values ``>`` t) or ``t > B`` (fewer than c values ``≥`` t).
+    The columns go to ``s_o`` … ``strong_o`` when ``write``. Starts at event ``start``;
+    returns the number of events done — fewer than all when the band needs a bigger
+    ``vals`` (that event is left untouched, the sums so far are added).
     """
     lo, hi = edges[0], edges[1]
     n, above = counts[0], counts[1]
+    gp, bp = np.int64(red[4]), np.int64(red[5])
+    ng, ne = gcut.size, ecut.size
+    k = bp - 1 if bp < ne else -1  # the bin of the events being summed (−1: none)
+    pt = pw = pu = pv = 0.0
+    nst = 0
+    blk = 0  # events in the partial sums
+    n_ev = key.size
     j = start
-    while True:
-        j, above = _quiet_run(key, low, rec, scale, strict, c, cur, vals, lo, hi, n, above,
-                              s_o, f_o, t_o, strong_o, j)
-        if j == key.size:
-            break
+    while j < n_ev:
+        cut = min(gcut[gp] if gp < ng else np.inf, ecut[bp] if bp < ne else np.inf)
+        stop = min(j + _BLOCK - blk, n_ev)
+        j2, above, pt, pw, pu, pv, nst = _quiet_run(
+            key, low, rec, scale, strict, c, cur, vals, lo, hi, n, above, s_o, f_o, t_o,
+            strong_o, j, stop, cut, write, pt, pw, pu, pv, nst)
+        blk += j2 - j
+        j = j2
+        if blk == _BLOCK:
+            _flush(pt, pw, pu, pv, k, red, bins, half_E, eps_max)
+            pt = pw = pu = pv = 0.0
+            blk = 0
+        if j == stop:
+            continue
         g = np.int64(key[j] & low)
-        t, new = rec[g, 2], rec[g, 3]
+        s, t, new = rec[g, 0], rec[g, 2], rec[g, 3]
+        if s >= cut:  # grid points passed, or a new bin: then event j again
+            while gp < ng and s >= gcut[gp]:
+                gsum[gorder[gp]] = red[0] + pt
+                gp += 1
+            if bp < ne and s >= ecut[bp]:
+                _flush(pt, pw, pu, pv, k, red, bins, half_E, eps_max)
+                pt = pw = pu = pv = 0.0
+                blk = 0
+                while bp < ne and s >= ecut[bp]:
+                    bp += 1
+                k = bp - 1 if bp < ne else -1
+            continue
         r = c - above
+        a = scale * t
+        b = scale * new
         if r < 1 or r > n:
             counts[0], counts[1] = n, above
             if not _rebuild(cur, c, K, vals, edges, counts, r < 1):
-                return j
+                break
             lo, hi = edges[0], edges[1]
             n, above = counts[0], counts[1]
             r = c - above
-        a = scale * t
-        b = scale * new
         a_in = (a > lo) & (a <= hi)
         b_in = (b > lo) & (b <= hi)
         if b_in and not a_in and n == vals.size:
-            counts[0], counts[1] = n, above
-            return j
-        above = _commit(rec, g, j, t, a, b, vals[n - r], strict, hi, above, cur, s_o, f_o, t_o,
-                        strong_o)
+            break
+        bound = vals[n - r]
+        strong = (t >= bound) if strict else (t > bound)
+        fib = np.int64(rec[g, 1])
+        if write:
+            s_o[j], f_o[j], t_o[j], strong_o[j] = s, fib, t, strong
+        cur[fib] = b
+        above += np.int64(b > hi) - np.int64(a > hi)
+        y = t * t
+        pt += t
+        pw += t * s
+        pu += y
+        pv += y if strong else 0.0
+        nst += strong
+        blk += 1
         if a_in and b_in:  # replace in place: shift only the values between a and b
             if b >= a:
                 i = _find(vals, n, a, True) - 1
@@ -678,104 +780,12 @@ def classify(key, low, rec, scale, strict, c, K, cur, vals, edges, counts, s_o, 
             vals[e] = b
             n += 1
         j += 1
+        if blk == _BLOCK:
+            _flush(pt, pw, pu, pv, k, red, bins, half_E, eps_max)
+            pt = pw = pu = pv = 0.0
+            blk = 0
+    _flush(pt, pw, pu, pv, k, red, bins, half_E, eps_max)
+    red[3] += nst
+    red[4], red[5] = gp, bp
     counts[0], counts[1] = n, above
-    return key.size
-
-
-@nb.njit(inline="always", **_JIT)
-def _segment(s, t, strong, a, b, half_E, eps_max):
-    """``Σ t``, ``Σ t (eps_max − s)``, ``Σ E t²/2``, the strong part of the last and the
-    strong count over events ``[a, b)``.
-
-    Blocks of 128 events, each summed in 4 interleaved lanes (independent chains: the
-    loop is not bound by the adder's latency), then the block sums: error ~(32 +
-    n/128)·ε, as good as numpy's pairwise sum here, and the same bits on every machine
-    (no reassociation is left to the compiler). Per event it sums t, t·s and t² (and t²
-    of the strong ones); ``Σ t (eps_max − s) = eps_max Σ t − Σ t s`` per block, whose
-    terms are all ≥ 0 with ``eps_max − s`` ≥ 0, so the difference loses at most a few
-    bits when every s is near eps_max.
-    """
-    sum_t = work_t = sq = sq_strong = 0.0
-    n_strong = 0
-    for c in range(a, b, 128):
-        e4 = min(c + 128, b)
-        t0 = t1 = t2 = t3 = w0 = w1 = w2 = w3 = 0.0
-        u0 = u1 = u2 = u3 = v0 = v1 = v2 = v3 = 0.0
-        j = c
-        while j + 4 <= e4:
-            x0, x1, x2, x3 = t[j], t[j + 1], t[j + 2], t[j + 3]
-            t0, t1, t2, t3 = t0 + x0, t1 + x1, t2 + x2, t3 + x3
-            w0, w1 = w0 + x0 * s[j], w1 + x1 * s[j + 1]
-            w2, w3 = w2 + x2 * s[j + 2], w3 + x3 * s[j + 3]
-            y0, y1, y2, y3 = x0 * x0, x1 * x1, x2 * x2, x3 * x3
-            u0, u1, u2, u3 = u0 + y0, u1 + y1, u2 + y2, u3 + y3
-            v0 += y0 if strong[j] else 0.0
-            v1 += y1 if strong[j + 1] else 0.0
-            v2 += y2 if strong[j + 2] else 0.0
-            v3 += y3 if strong[j + 3] else 0.0
-            j += 4
-        for r in range(j, e4):
-            x0 = t[r]
-            t0 += x0
-            w0 += x0 * s[r]
-            u0 += x0 * x0
-            v0 += x0 * x0 if strong[r] else 0.0
-        for r in range(c, e4):
-            n_strong += strong[r]
-        bt = (t0 + t1) + (t2 + t3)
-        sum_t += bt
-        work_t += eps_max * bt - ((w0 + w1) + (w2 + w3))
-        sq += (u0 + u1) + (u2 + u3)
-        sq_strong += (v0 + v1) + (v2 + v3)
-    return sum_t, work_t, half_E * sq, half_E * sq_strong, n_strong
-
-
-@nb.njit(**_JIT)
-def chunk_reduce(s, t, strong, half_E, eps_max, grid, gorder, gsum, edges, bins, state):
-    """One pass over a chunk's time-ordered events for :func:`models.fbm.simulate`.
-
-    Adds to ``state = [Σ t, Σ t (eps_max − s), Σ E t²/2, strong count, next grid point]``
-    (float64; the last two hold integers): ``gsum[gorder[g]]`` gets ``Σ t`` of the events
-    at strains ≤ ``grid[gorder[g]]`` once the run has passed that point (``gorder`` sorts
-    ``grid``), and ``bins`` the energy (row 0) and strong energy (row 1) of each strain bin
-    ``edges[k] ≤ s < edges[k + 1]`` (the last bin closed). ``grid`` and ``edges`` may be
-    empty. The chunk is cut where a grid point or bin edge falls (binary searches: the
-    strains are sorted) and each segment summed without tests (:func:`_segment`).
-    """
-    n = s.size
-    gp, ng, ne = np.int64(state[4]), grid.size, edges.size
-    # the bin of the events from position i on, and where it ends
-    k = np.searchsorted(edges, s[0], side="right") - 1 if ne else -1
-    if ne and k == ne - 1:
-        k = ne - 2 if s[0] == edges[ne - 1] else -1
-    i = 0
-    while i < n:
-        # next cut: a grid point passed by the chunk's last event, or the current bin's end
-        cut = n
-        if gp < ng and grid[gorder[gp]] < s[n - 1]:
-            cut = min(cut, np.searchsorted(s[:n], grid[gorder[gp]], side="right"))
-        if 0 <= k < ne - 1:
-            side_end = edges[k + 1]
-            e_pos = (np.searchsorted(s[:n], side_end, side="right") if k == ne - 2
-                     else np.searchsorted(s[:n], side_end, side="left"))
-            cut = min(cut, e_pos)
-        elif k < 0 and ne and s[i] < edges[0]:
-            cut = min(cut, np.searchsorted(s[:n], edges[0], side="left"))
-        d_t, d_w, d_e, d_s, d_n = _segment(s, t, strong, i, cut, half_E, eps_max)
-        state[0] += d_t
-        state[1] += d_w
-        state[2] += d_e
-        state[3] += d_n
-        if k >= 0:
-            bins[0, k] += d_e
-            bins[1, k] += d_s
-        i = cut
-        while gp < ng and grid[gorder[gp]] < s[n - 1] and \
-                np.searchsorted(s[:n], grid[gorder[gp]], side="right") <= i:
-            gsum[gorder[gp]] = state[0]
-            gp += 1
-        if i < n:  # the bin of event i
-            k = np.searchsorted(edges, s[i], side="right") - 1 if ne else -1
-            if ne and k == ne - 1:
-                k = ne - 2 if s[i] == edges[ne - 1] else -1
-    state[4] = gp
+    return j

@@ -162,10 +162,14 @@ class _Bundle:
                 fiber = int(self.cand[status - 1])
                 self.table = self.draws.columns(int(self.k[fiber]) + 2, fiber)
 
-    def chunks(self) -> Iterator[_Chunk]:
+    def chunks(self, sums: _kernels.Reductions | None = None,
+               write: bool = True) -> Iterator[_Chunk | None]:
+        """Run the simulation chunk by chunk, adding to ``sums``; yield each chunk's
+        columns (or None unless ``write``)."""
         p, eps = self.p, 0.0
         frac = min(self.target / p.N, 0.5)
         width = p.lam * (-math.log1p(-frac)) ** (1.0 / p.m)  # first-passage guess
+        self.n_events = 0
         while eps < p.eps_max:
             last = eps + width >= p.eps_max
             hi = p.eps_max if last else eps + width
@@ -174,15 +178,17 @@ class _Bundle:
             if n:
                 key = self.key[:n]
                 key.sort()  # numpy's sort of uint64 keys: one call, no argsort
-                b = _kernels.key_layout(eps, hi, self.rec.shape[0])[2]
-                _kernels.settle_ties(key, b, self.rec)
-                ch = _Chunk(*self.tracker.classify(key, int(b), self.rec, self.scale,
-                                                   self.strict))
-                yield ch
-                # The rate over the chunk's last quarter: in the transient it still
-                # grows (×2 across the first chunk), and the mean rate overshot the next.
+                layout = _kernels.key_layout(eps, hi, self.rec.shape[0])
+                _kernels.settle_ties(key, layout[2], self.rec)
+                out = self.tracker.classify(key, int(layout[2]), self.rec, self.scale,
+                                            self.strict, sums, write)
+                self.n_events += n
+                yield None if out is None else _Chunk(*out)
+                # The rate over the chunk's last quarter (from the sorted keys): in the
+                # transient it still grows (×2 across the first chunk), and the mean rate
+                # overshot the next chunk.
                 q = hi - 0.25 * (hi - eps)
-                tail = n - int(np.searchsorted(ch.strain, q))
+                tail = n - int(np.searchsorted(key, _kernels.strain_key(q, *layout)))
                 rate = tail / (hi - q) if tail >= 64 else n / (hi - eps)
             # Aim the next chunk at the target number of events (buffers sized for it).
             width = min(max(self.target / rate, 0.25 * width), 2.0 * width) if rate else 2 * width
@@ -275,32 +281,23 @@ def simulate(
     grid = None if strain_grid is None else finite_array("strain_grid", strain_grid, ndim=1)
     edges = None if energy_edges is None else _edges(energy_edges)
     bundle = _bundle(p, rng, thresholds, chunk_events)
-    kept, n_ev = [], 0
-    g = np.empty(0) if grid is None else grid
-    gorder = np.argsort(g, kind="stable")
-    gsum = np.zeros(g.size)  # Σ t of the events at strains ≤ each grid point
-    e = np.empty(0) if edges is None else edges
-    bins = np.zeros((2, max(e.size - 1, 0)))
-    state = np.zeros(5)  # Σ t, Σ t (eps_max − s), released, strong count, next grid point
-    for ch in bundle.chunks():
-        # One compiled pass (not np.dot, which OpenBLAS threads: milliseconds per call on a
-        # busy machine, and last bits that depend on the thread count).
-        _kernels.chunk_reduce(ch.strain, ch.threshold, ch.strong, 0.5 * p.E, p.eps_max,
-                              g, gorder, gsum, e, bins, state)
-        n_ev += ch.strain.size
+    sums = _kernels.Reductions(grid, edges, 0.5 * p.E, p.eps_max)
+    kept = []
+    for ch in bundle.chunks(sums, write=keep_events):
         if keep_events:
             kept.append(_table(p, ch.strain, ch.fiber, ch.threshold, ch.strong))
-    sum_t, work_t, released = state[:3]
-    gsum[gorder[int(state[4]):]] = sum_t  # grid points after the last event
-    stress_g = None if grid is None else p.E * (p.N * grid - gsum)
+    sums.finish()
+    work_t, released, n_strong = sums.red[1:4]
+    stress_g = None if grid is None else p.E * (p.N * grid - sums.gsum)
     events = (np.concatenate(kept) if kept else np.empty(0, EVENT_DTYPE)) if keep_events else None
     work = p.E * (0.5 * p.N * p.eps_max**2 - work_t)
     return FBMResult(
         N=p.N, m=p.m, lam=p.lam, E=p.E, eps_max=p.eps_max, rule=p.rule,
         strong_fraction=p.strong_fraction, range_factor=p.range_factor, side=p.side,
-        events=events, n_events=n_ev, n_strong=int(state[3]), released_energy=float(released),
+        events=events, n_events=bundle.n_events, n_strong=int(n_strong),
+        released_energy=float(released),
         work=float(work),
         reset_strain=bundle.reset, threshold=bundle.thr, strain_grid=grid,
         stress_on_grid=stress_g, energy_edges=edges,
-        energy_on_bins=None if edges is None else bins,
+        energy_on_bins=None if edges is None else sums.bins,
     )
