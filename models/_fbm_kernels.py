@@ -646,12 +646,13 @@ def _flush(pt, pw, pu, pv, k, red, bins, half_E, eps_max):
 
 @nb.njit(**_JIT)
 def _quiet_run(key, low, rec, scale, strict, c, cur, vals, lo, hi, n, above, s_o, f_o, t_o,
-               strong_o, start, stop, cut, write, pt, pw, pu, pv, nst):
+               strong_o, start, stop, cut, write, pt, pw, pu, pv, nst, force):
     """Events ``start`` to ``stop − 1`` while neither the removed nor the inserted value
     falls in the band, the boundary stays in it and no grid point or bin edge (``cut``)
     is reached: the band and ``n`` do not change, so this loop holds no band code (it
     runs ~3x faster). Returns ``(j, above, partial sums)`` at the first event that needs
-    more, or at ``stop``."""
+    more, or at ``stop``. ``force``: take the events whatever they need (the caller
+    handles the band: one event at a time)."""
     last = key.size - 1
     for j in range(start, stop):
         g = np.int64(key[j] & low)
@@ -660,7 +661,8 @@ def _quiet_run(key, low, rec, scale, strict, c, cur, vals, lo, hi, n, above, s_o
         a = scale * t  # == cur[fiber]: no read of cur needed
         b = scale * new
         r = c - above
-        if (r < 1) | (r > n) | ((a > lo) & (a <= hi)) | ((b > lo) & (b <= hi)) | (s >= cut):
+        if not force and ((r < 1) | (r > n) | ((a > lo) & (a <= hi)) | ((b > lo) & (b <= hi))
+                     | (s >= cut)):
             return j, above, pt, pw, pu, pv, nst
         bound = vals[n - r]
         strong = (t >= bound) if strict else (t > bound)
@@ -708,7 +710,7 @@ def classify(key, low, rec, scale, strict, c, K, cur, vals, edges, counts, s_o, 
         stop = min(j + _BLOCK - blk, n_ev)
         j2, above, pt, pw, pu, pv, nst = _quiet_run(
             key, low, rec, scale, strict, c, cur, vals, lo, hi, n, above, s_o, f_o, t_o,
-            strong_o, j, stop, cut, write, pt, pw, pu, pv, nst)
+            strong_o, j, stop, cut, write, pt, pw, pu, pv, nst, False)
         blk += j2 - j
         j = j2
         if blk == _BLOCK:
@@ -745,19 +747,11 @@ def classify(key, low, rec, scale, strict, c, K, cur, vals, edges, counts, s_o, 
         b_in = (b > lo) & (b <= hi)
         if b_in and not a_in and n == vals.size:
             break
-        bound = vals[n - r]
-        strong = (t >= bound) if strict else (t > bound)
-        fib = np.int64(rec[g, 1])
-        if write:
-            s_o[j], f_o[j], t_o[j], strong_o[j] = s, fib, t, strong
-        cur[fib] = b
-        above += np.int64(b > hi) - np.int64(a > hi)
-        y = t * t
-        pt += t
-        pw += t * s
-        pu += y
-        pv += y if strong else 0.0
-        nst += strong
+        # event j against the band as it is (the same code as the quiet loop's), then the
+        # band takes its change
+        _, above, pt, pw, pu, pv, nst = _quiet_run(
+            key, low, rec, scale, strict, c, cur, vals, lo, hi, n, above, s_o, f_o, t_o,
+            strong_o, j, j + 1, np.inf, write, pt, pw, pu, pv, nst, True)
         blk += 1
         if a_in and b_in:  # replace in place: shift only the values between a and b
             if b >= a:
