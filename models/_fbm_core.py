@@ -275,14 +275,14 @@ def _binned(strain: np.ndarray, energy: np.ndarray, edges: np.ndarray) -> np.nda
     return _segment_sums(energy, _bin_edges(strain, edges))
 
 
-def _stress_from(strain, t, grid, *, N, E, base_sum=0.0):
-    """Eq. 9 on ``grid`` from time-ordered events (``base_sum``: Σ t of earlier events):
-    Σ t up to each grid point from segment sums, not a cumulative sum of all events."""
+def _stress_from(strain, t, grid, *, N, E):
+    """Eq. 9 on ``grid`` from time-ordered events: Σ t up to each grid point from segment
+    sums, not a cumulative sum of all events."""
     j = np.searchsorted(strain, grid, side="right")
     order = np.argsort(j, kind="stable")  # the grid need not be sorted
     csum = np.empty(grid.shape)
     csum[order] = np.cumsum(_segment_sums(t, np.concatenate([[0], j[order]])))
-    return E * (N * grid - (csum + base_sum))
+    return E * (N * grid - csum)
 
 
 def _result_from_events(p: _Params, events: np.ndarray, reset: np.ndarray,

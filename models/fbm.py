@@ -213,7 +213,9 @@ def iter_events(
     """Yield the exact event table of :func:`simulate` in time-ordered chunks.
 
     Same parameters as :func:`simulate`; each chunk is a structured array of
-    :data:`EVENT_DTYPE`. Memory is the bundle state (~24 bytes per fiber) plus one chunk.
+    :data:`EVENT_DTYPE`. Memory is the bundle state (~65 bytes per fiber: strains,
+    thresholds, hash counters and keys, the tracker's values, one round's buffers) plus one
+    chunk (~90 bytes per event).
     """
     p = _params(N, m, lam, eps_max, E, rule, strong_fraction, range_factor)
     for ch in _bundle(p, rng, thresholds, chunk_events).chunks():
