@@ -215,7 +215,8 @@ def iter_events(
     Same parameters as :func:`simulate`; each chunk is a structured array of
     :data:`EVENT_DTYPE`. Memory is the bundle state (~65 bytes per fiber: strains,
     thresholds, hash counters and keys, the tracker's values, one round's buffers) plus one
-    chunk (~90 bytes per event).
+    chunk: ~75 bytes per event (rows and sort keys with 25 % headroom, columns), and the
+    49-byte table rows yielded.
     """
     p = _params(N, m, lam, eps_max, E, rule, strong_fraction, range_factor)
     for ch in _bundle(p, rng, thresholds, chunk_events).chunks():
