@@ -76,10 +76,10 @@ def throughput(sizes: list[int], n_lit: int) -> tuple[str, list[str]]:
     rows, mem_rows = [], []
     for N in sizes:
         for rule in ("quantile", "range"):
-            n_ev, n_strong, dt, rss = _run(N, rule, repeats=3 if N <= 10**5 else 1)
+            n_ev, n_strong, dt, rss = _run(N, rule, repeats=7 if N <= 10**5 else 1)
             rate = n_ev / dt
             if N <= 100_000:
-                lrate = _literal_rate(N, rule, n_lit, repeats=3)
+                lrate = _literal_rate(N, rule, n_lit, repeats=5)
                 lit = f"{lrate:,.0f} | {n_ev / lrate:,.1f} s | {rate / lrate:,.0f}×"
             else:
                 lit = "— | — | —"
@@ -204,21 +204,21 @@ def main(quick: bool = False) -> str:
         "",
         "### Exact event-driven simulation vs the literal procedure",
         "",
-        f"m = 2, λ = 1, ε ≤ 5, on-the-fly stress (501 strains) and energy bins (100); CPU "
-        f"time of the timing thread (both simulations are single-threaded; process time would "
-        f"also count OpenBLAS's idle-spinning pool, started by any earlier `np.dot`: measured "
-        f"2× on the exact run), best of 3 runs for N ≤ 10⁵, compiled kernels loaded before "
-        f"timing (their one-off cost is the last table). The literal procedure is the "
-        f"paper's steps in plain numpy, per event: `np.argmin` over the N next-failure "
-        f"strains (step 2), one O(N) scan to classify (count of thresholds above t, or their "
-        f"maximum), the new threshold drawn through the same counter-based hash (the "
-        f"compiled hash on a 1-element array) and Python bookkeeping. It is timed over its "
-        f"first ~{n_lit} breaks and extrapolated to the full run's event count (its cost per "
-        "event does not depend on ε). Goal: exact / literal ≥ 1000× at N = 10⁵. The exact "
-        "simulation's inner loops are compiled (numba, `models/_fbm_kernels.py`): chunk "
-        "advance in rounds with vectorized threshold draws, a packed-key sort, a prefetching "
-        "time-ordered pass with a rank tracker that keeps the strong/weak boundary in a "
-        "sorted band of values, and one reduction pass per chunk.",
+        f"m = 2, λ = 1, ε ≤ 5, on-the-fly stress (501 strains) and energy bins (100); CPU time of "
+        f"the timing thread (both simulations are single-threaded; process time would also count "
+        f"OpenBLAS's idle-spinning pool, started by any earlier `np.dot`: measured 2× on the "
+        f"exact run), best of 7 exact runs (≤ 20 ms each at N = 10⁵: one burst of load could "
+        f"spoil three) and of 5 literal ones for N ≤ 10⁵, compiled kernels loaded before timing "
+        f"(their one-off cost is the last table). The literal procedure is the paper's steps in "
+        f"plain numpy, per event: `np.argmin` over the N next-failure strains (step 2), one O(N) "
+        f"scan to classify (count of thresholds above t, or their maximum), the new threshold "
+        f"drawn through the same counter-based hash (the compiled hash on a 1-element array) and "
+        f"Python bookkeeping. It is timed over its first ~{n_lit} breaks and extrapolated to the "
+        f"full run's event count (its cost per event does not depend on ε). Goal: exact / literal "
+        f"≥ 1000× at N = 10⁵. The exact simulation's inner loops are compiled (numba, "
+        f"`models/_fbm_kernels.py`): chunk advance in rounds with vectorized threshold draws, a "
+        f"packed-key sort, a prefetching time-ordered pass with a rank tracker that keeps the "
+        f"strong/weak boundary in a sorted band of values and adds the reductions as it goes.",
         "",
         t_table,
         "",
