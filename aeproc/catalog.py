@@ -23,7 +23,6 @@ from __future__ import annotations
 import json
 import os
 import re
-import shutil
 from pathlib import Path
 from typing import Any
 
@@ -192,30 +191,34 @@ def save(df: pd.DataFrame, path: str | os.PathLike[str], *, format: str | None =
 def _save_hdf5(df: pd.DataFrame, path: Path, meta: dict[str, Any]) -> None:
     import h5py
 
-    with atomic_path(path) as tmp:
+    with atomic_path(path) as tmp, h5py.File(tmp, "w") as f:
         if path.is_file() and h5py.is_hdf5(path):
-            shutil.copyfile(path, tmp)  # keep the file's other groups
-        with h5py.File(tmp, "a") as f:
-            if "catalog" in f:
-                del f["catalog"]
-            g = f.create_group("catalog")
-            for c in df.columns:
-                col = df[c]
-                if col.dtype.kind in "biuf":
-                    data = col.to_numpy()
-                else:
-                    vals = col.to_numpy(dtype=object)
-                    if any(not isinstance(v, str) for v in vals):
-                        raise AeprocError(f"catalog column {c!r} must hold numbers or strings only")
-                    data = np.array(vals, dtype=h5py.string_dtype("utf-8"))
-                ds = g.create_dataset(str(c), data=data)
-                unit, desc = describe(str(c))
-                ds.attrs["unit"] = unit
-                ds.attrs["description"] = desc
-            for k in ("columns", "dtypes", "attrs"):
-                g.attrs[k] = json.dumps(meta[k], ensure_ascii=False)
-            g.attrs["aeproc_version"] = meta["aeproc_version"]
-            g.attrs["n_rows"] = len(df)
+            # Keep the file's other groups by copying them into a fresh file (not by
+            # deleting "catalog" in a copy: HDF5 does not reclaim that space, and every
+            # re-save grew the file by the catalog's size).
+            with h5py.File(path, "r") as old:
+                for name in old:
+                    if name != "catalog":
+                        old.copy(old[name], f, name)
+                f.attrs.update(old.attrs)
+        g = f.create_group("catalog")
+        for c in df.columns:
+            col = df[c]
+            if col.dtype.kind in "biuf":
+                data = col.to_numpy()
+            else:
+                vals = col.to_numpy(dtype=object)
+                if any(not isinstance(v, str) for v in vals):
+                    raise AeprocError(f"catalog column {c!r} must hold numbers or strings only")
+                data = np.array(vals, dtype=h5py.string_dtype("utf-8"))
+            ds = g.create_dataset(str(c), data=data)
+            unit, desc = describe(str(c))
+            ds.attrs["unit"] = unit
+            ds.attrs["description"] = desc
+        for k in ("columns", "dtypes", "attrs"):
+            g.attrs[k] = json.dumps(meta[k], ensure_ascii=False)
+        g.attrs["aeproc_version"] = meta["aeproc_version"]
+        g.attrs["n_rows"] = len(df)
 
 
 def load(path: str | os.PathLike[str], *, format: str | None = None) -> pd.DataFrame:

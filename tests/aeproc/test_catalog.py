@@ -74,6 +74,25 @@ def test_hdf5_keeps_other_groups_and_explains_itself(tmp_path, rng):
     _same(load(p), cat.iloc[:3].reset_index(drop=True).__finalize__(cat))
 
 
+def test_hdf5_resave_does_not_grow_the_file(tmp_path, rng):
+    # Saving the same catalog again over a file with other groups gives a file of the same
+    # size (HDF5 keeps the space of deleted objects: rewriting in place grew it each time).
+    h5py = pytest.importorskip("h5py")
+    p = tmp_path / "exp.h5"
+    with h5py.File(p, "w") as f:
+        f.create_dataset("waveforms/x", data=np.arange(1000))
+        f.attrs["title"] = "shear test"
+    cat = _catalog(rng)
+    save(cat, p)
+    size = p.stat().st_size
+    for _ in range(3):
+        save(cat, p)
+    assert p.stat().st_size == size
+    with h5py.File(p, "r") as f:
+        assert f.attrs["title"] == "shear test"
+        assert f["waveforms/x"][()].tolist() == list(range(1000))
+
+
 def test_failed_save_leaves_no_file_and_old_file_intact(tmp_path, rng):
     cat = _catalog(rng)
     p = tmp_path / "cat.h5"
