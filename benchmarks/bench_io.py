@@ -12,6 +12,13 @@ Tables:
    bearing.tradb (2.45 MS, FLAC) of the real-data folder (docs/features.md), given with
    ``--vallen-dir FOLDER`` or ``AEPROC_VALLEN_DATA=FOLDER``; without it the table says
    "skipped" and why.
+3. Bounded reading (issue 13): a fresh process reads one long record and walks it in
+   blocks (releasing the pages, as the detector does); its peak RSS (``VmHWM``) with the
+   block readers (``lazy=True``, the default) against the whole-file read (``lazy=False``)
+   of the same file in the same run, and against a process that only imports the readers
+   (the fixed cost). Formats: TDMS as one segment (zero-copy map), TDMS in 64 segments
+   with a mV → V conversion (copied in blocks to a scratch map), MiniSEED Steim-2 at
+   1 MHz (decoded in chunks of records). File size: ~1.2 GB (``--quick``: ~120 MB).
 
 Usage::
 
@@ -117,6 +124,91 @@ def table_vallen(quick: bool, vallen_dir: str | os.PathLike[str] | None = None) 
                       *rows])
 
 
+_WALKER = r"""
+import sys, time
+import numpy as np
+from aeproc.core._pages import release
+fmt, path, lazy = sys.argv[1], sys.argv[2], sys.argv[3] == "1"
+t0 = time.perf_counter()
+total, n = 0.0, 0
+from aeproc.io.mseed import read_mseed  # imported in every mode: the fixed cost
+from aeproc.io.tdms import read_tdms
+import obspy.io.mseed.core, nptdms
+if fmt != "none":
+    st = (read_tdms if fmt == "tdms" else read_mseed)(path, lazy=lazy)
+    for tr in st:
+        x = tr.data
+        for lo in range(0, len(x), 1 << 22):
+            total += float(np.sum(x[lo:lo + (1 << 22)], dtype=np.float64))
+            release(x)
+        n += len(x)
+with open("/proc/self/status") as fh:
+    hwm = next(int(line.split()[1]) for line in fh if line.startswith("VmHWM:"))
+print(hwm, time.perf_counter() - t0, n, repr(total))
+"""
+
+
+def _walk(fmt: str, path: Path | str, lazy: bool) -> tuple[float, float, int, str]:
+    """(peak RSS MB, s, samples, checksum) of a fresh process reading and walking ``path``."""
+    import subprocess
+
+    out = subprocess.run([sys.executable, "-c", _WALKER, fmt, str(path), "1" if lazy else "0"],
+                         capture_output=True, text=True, check=True,
+                         cwd=str(Path(__file__).resolve().parents[1])).stdout.split()
+    return int(out[0]) / 1024, float(out[1]), int(out[2]), out[3]
+
+
+def _write_long(d: Path, n: int, rng: np.random.Generator) -> dict[str, Path]:
+    """The three long files of table 3, written block by block (bounded memory)."""
+    from nptdms import ChannelObject, TdmsWriter
+
+    paths = {"TDMS, one segment (zero-copy map)": d / "one.tdms",
+             "TDMS, 64 segments, mV (scratch map)": d / "many.tdms",
+             "MiniSEED Steim-2, 1 MHz (chunks)": d / "long.mseed"}
+    props = {"wf_increment": 1e-6}
+    block = n // 64
+    with TdmsWriter(paths["TDMS, one segment (zero-copy map)"]) as w:
+        w.write_segment([ChannelObject("ae", "hf", np.memmap(d / "x.f32", dtype=np.float32,
+                                                              mode="w+", shape=(n,)),
+                                       properties=props)])
+    with TdmsWriter(paths["TDMS, 64 segments, mV (scratch map)"]) as w:
+        for _ in range(64):
+            w.write_segment([ChannelObject("ae", "hf", rng.normal(size=block).astype(np.float32),
+                                           properties={**props, "unit_string": "mV"})])
+    t0 = UTCDateTime(2024, 1, 1)
+    with open(paths["MiniSEED Steim-2, 1 MHz (chunks)"], "wb") as fh:
+        for k in range(64):  # contiguous pieces: one trace on reading
+            x = rng.integers(-30_000, 30_000, block).astype(np.int32)
+            Trace(x, header={"sampling_rate": 1e6, "station": "AE", "channel": "HF1",
+                             "starttime": t0 + k * block * 1e-6}).write(
+                fh, format="MSEED", encoding="STEIM2", reclen=4096)
+    (d / "x.f32").unlink()
+    return paths
+
+
+def table_bounded(quick: bool) -> str:
+    """Table 3: peak RSS of a fresh process reading + walking a long file (module docstring)."""
+    rng = np.random.default_rng(3)
+    n = 30_000_000 if quick else 300_000_000  # float32: 120 MB / 1.2 GB
+    base_mb = _walk("none", "-", True)[0]
+    rows = []
+    with tempfile.TemporaryDirectory() as d:
+        for name, p in _write_long(Path(d), n, rng).items():
+            fmt = "tdms" if p.suffix == ".tdms" else "mseed"
+            lazy, eager = _walk(fmt, p, True), _walk(fmt, p, False)
+            size = p.stat().st_size / 2**20
+            rows.append(f"| {name} | {size:.0f} | {lazy[2] / 1e6:.0f} | {base_mb:.0f} | "
+                        f"{lazy[0]:.0f} | {eager[0]:.0f} | {(lazy[0] - base_mb) / size:.3f} | "
+                        f"{(eager[0] - base_mb) / size:.2f} | {lazy[1]:.1f} | {eager[1]:.1f} | "
+                        f"{'yes' if lazy[2:] == eager[2:] else 'NO'} |")
+    return "\n".join([
+        "### Bounded reading: peak RSS of a fresh process reading + walking one long record",
+        "", "| file | MB | MS | import-only peak MB | blocks peak MB | whole-file peak MB |"
+        " blocks (peak − import) / file | whole (peak − import) / file | blocks s | whole s |"
+        " same samples (sum) |", "|---|---|---|---|---|---|---|---|---|---|---|", *rows, "",
+        "Timings share 2 cores with other work: compare the two columns of one row only."])
+
+
 def main(quick: bool = False, vallen_dir: str | os.PathLike[str] | None = None) -> str:
     """Run the benchmark; return (and print) the markdown tables.
 
@@ -126,6 +218,7 @@ def main(quick: bool = False, vallen_dir: str | os.PathLike[str] | None = None) 
     text = "\n\n".join([
         table_formats(quick),
         table_vallen(quick, vallen_dir),
+        table_bounded(quick),
         "Recommendation: store long MHz records in aeproc's HDF5 layout (uncompressed for"
         " speed, gzip for size): it is the only format here that keeps sample-exact start"
         " times at 2–5 MHz, and it reads faster than MiniSEED; write MiniSEED only at"

@@ -147,8 +147,10 @@ def read(path: str | os.PathLike[str], *, format: str | None = None, **kw: Any) 
     obspy.Stream
         Uncompressed HDF5 datasets and ``.npy`` arrays come back as read-only
         :class:`numpy.memmap` samples (nothing is read until used, so a long record
-        costs no memory of its own); ``lazy=False`` reads them into memory. Other
-        formats are read whole (``docs/formats.md``, "Long records").
+        costs no memory of its own); ``lazy=False`` reads them into memory. TDMS,
+        MiniSEED and Vallen tradb records are decoded in blocks into read-only scratch
+        maps; MISTRAS ``.DTA`` and CSV files are read whole (``docs/formats.md``,
+        "Long records").
 
     Raises
     ------

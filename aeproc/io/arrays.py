@@ -144,8 +144,10 @@ def read_npy(
     array (or one column, or a Fortran-ordered array) costs no memory until it is used,
     and writing into its samples raises ``ValueError`` (copy first to change them). The
     columns of a C-ordered multi-column array are not contiguous and are copied into
-    memory; store long records one channel per file, or as HDF5. ``lazy=False`` reads
-    the whole file into memory.
+    memory when small, and block by block into read-only scratch maps when long
+    (:mod:`aeproc.io._scratch`; each column is one pass over the file, so store long
+    records one channel per file, or as HDF5). ``lazy=False`` reads the whole file into
+    memory.
     """
     p = existing_file(path, what=".npy file")
     fs = _rate(sampling_rate_Hz, p)
@@ -166,9 +168,26 @@ def read_npy(
     if arr.ndim != 2:
         raise FormatError(f"{p}: array of shape {arr.shape}; expected (n_samples,) or "
                           "(n_samples, n_channels)")
-    return _stream([arr[:, k] for k in range(arr.shape[1])],
+    return _stream([_column(arr, k, p) for k in range(arr.shape[1])],
                    [str(k) for k in range(arr.shape[1])], fs=fs, starttime=starttime,
                    unit=unit, path=p)
+
+
+def _column(arr: np.ndarray, k: int, path: Any) -> np.ndarray:
+    """Column ``k``; a strided column of a long map is copied in blocks to a scratch map."""
+    col = arr[:, k]
+    if not isinstance(arr, np.memmap) or col.flags.c_contiguous:
+        return col
+    from aeproc.core._pages import release
+    from aeproc.io._scratch import assemble
+
+    def blocks():
+        step = max(1, (1 << 24) // max(1, arr.strides[0]))  # ~16 MiB of rows at a time
+        for lo in range(0, len(col), step):
+            yield np.ascontiguousarray(col[lo:lo + step])
+            release(arr)
+
+    return assemble(blocks(), n=len(col), dtype=col.dtype, source=path)
 
 
 def _columns(stream: Stream) -> np.ndarray:

@@ -26,6 +26,7 @@ relative times are exact again; the absolute start is known to the µs the file 
 
 from __future__ import annotations
 
+import contextlib
 import os
 import warnings
 from pathlib import Path
@@ -156,12 +157,13 @@ def _concat(run: list) -> Any:
     return head
 
 
-#: Warnings of ObsPy's MiniSEED reader that mean the file ends inside a record (cut).
-_CUT_MARKS = ("Unexpected end of file", "truncated", "corrupt")
+#: Warnings of ObsPy's MiniSEED reader that mean the file ends inside a record (cut);
+#: compared lower-case (libmseed says "Corrupt data?" when under 128 bytes remain).
+_CUT_MARKS = ("unexpected end of file", "truncated", "corrupt", "not enough to constitute")
 
 
 def read_mseed(path: str | os.PathLike[str], *, rejoin: bool = True,
-               allow_truncated: bool = False, **kwargs: Any) -> Stream:
+               allow_truncated: bool = False, lazy: bool = True, **kwargs: Any) -> Stream:
     """Read MiniSEED with ObsPy and rejoin the pieces MHz rates fall into (module docstring).
 
     Parameters
@@ -174,6 +176,12 @@ def read_mseed(path: str | os.PathLike[str], *, rejoin: bool = True,
         error naming the file; ``True`` reads the intact records before the cut, with a
         warning. A file cut exactly at a record boundary cannot be told from a shorter
         recording: MiniSEED stores no total length.
+    lazy : bool
+        Decode the records in chunks into read-only scratch maps (default; memory does not
+        grow with the file, :mod:`aeproc.io._mseed_blocks`), with the samples and headers
+        of the eager read. ``False``, any ``**kwargs``, or a file whose layout needs it
+        (records of several lengths, pieces of one id out of time order) read the whole
+        file at once.
     **kwargs
         Passed to :func:`obspy.read`.
 
@@ -182,19 +190,65 @@ def read_mseed(path: str | os.PathLike[str], *, rejoin: bool = True,
     obspy.Stream
         Sensor samples as stored (unit ``"V"`` assumed unless an experiment says otherwise).
     """
-    import obspy
+    from obspy import Stream
+
+    from aeproc.io import _mseed_blocks
 
     p = existing_file(path, what="MiniSEED file")
-    try:
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always")
-            st = obspy.read(str(p), format="MSEED", **kwargs)
-    except Exception as exc:  # ObsPy raises various errors on damaged records
-        raise FormatError(f"{p}: cannot read MiniSEED, it is truncated or damaged "
-                          f"({type(exc).__name__}: {exc})") from None
-    cut = [str(w.message) for w in caught if any(m in str(w.message) for m in _CUT_MARKS)]
-    for w in caught:
-        if str(w.message) not in cut:
+    st = None
+    if lazy and not kwargs:
+        try:
+            traces, messages, pieces = _mseed_blocks.read_in_chunks(
+                p, rejoin=rejoin, resolution_ns=MSEED_TIME_RESOLUTION_NS)
+            st = Stream(traces)
+        except _mseed_blocks.NotStreamableError as exc:
+            log.info("%s: read whole (%s)", p, exc)
+        except Exception as exc:  # ObsPy raises various errors on damaged records
+            raise FormatError(f"{p}: cannot read MiniSEED, it is truncated or damaged "
+                              f"({type(exc).__name__}: {exc})") from None
+    if st is None:
+        try:
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always")
+                st = obspy_read_mseed(p, **kwargs)
+        except Exception as exc:  # ObsPy raises various errors on damaged records
+            raise FormatError(f"{p}: cannot read MiniSEED, it is truncated or damaged "
+                              f"({type(exc).__name__}: {exc})") from None
+        messages, pieces = list(caught), None
+        if not any(any(m in str(w.message).lower() for m in _CUT_MARKS) for w in caught):
+            with contextlib.suppress(Exception):  # a file the header reader cannot parse
+                extra = _mseed_blocks.cut_inside_record(p)
+                if extra is not None:
+                    messages.append(extra)
+    _check_cut(p, messages, allow_truncated)
+    if not len(st):
+        raise FormatError(f"{p}: no MiniSEED records")
+    if rejoin and pieces is None:
+        st = _rejoin(st)
+    elif pieces is not None:
+        from aeproc.io._mseed_blocks import note_rejoined
+
+        note_rejoined(list(st), pieces, log)
+    return finalize(st, source=p)
+
+
+def obspy_read_mseed(p: Path, **kwargs: Any) -> Stream:
+    """The whole file through :func:`obspy.read` (the eager read)."""
+    import obspy
+
+    return obspy.read(str(p), format="MSEED", **kwargs)
+
+
+def _check_cut(p: Path, caught: list, allow_truncated: bool) -> None:
+    """Raise (or warn) on a record cut by the end of the file; re-issue other warnings."""
+    text = [str(getattr(w, "message", w)) for w in caught]
+    cut = [t for t in text if any(m in t.lower() for m in _CUT_MARKS)]
+    for w, t in zip(caught, text, strict=True):
+        if t in cut:
+            continue
+        if isinstance(w, str):
+            warnings.warn(w, stacklevel=3)
+        else:
             warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
     if cut and not allow_truncated:
         raise FormatError(f"{p}: the MiniSEED file is cut inside a record ({cut[0]}); "
@@ -202,9 +256,4 @@ def read_mseed(path: str | os.PathLike[str], *, rejoin: bool = True,
                           "part before the cut")
     if cut:
         warnings.warn(f"{p}: cut inside a record; using the intact records before it",
-                      stacklevel=2)
-    if not len(st):
-        raise FormatError(f"{p}: no MiniSEED records")
-    if rejoin:
-        st = _rejoin(st)
-    return finalize(st, source=p)
+                      stacklevel=3)

@@ -22,6 +22,10 @@ What maps where
   ``calibration`` = {``preamp_gain_dB``: the removed gain, when the pridb setup says},
   ``sensor`` from the setup (VSPA-Type), ``unit`` ``"V"`` (``"counts"`` for int16).
 
+Memory: the records of a Trace are decoded one at a time into a read-only scratch map
+(:mod:`aeproc.io._scratch`; in memory below 64 MiB), so a continuous recording of any
+length is never in memory whole.
+
 Hardware hit features, markers, parametric inputs, VisualAE features and the acquisition
 setup are read by :mod:`aeproc.io.vallen_pridb` (re-exported here).
 """
@@ -150,6 +154,27 @@ def _runs(records: list[_Record], merge: bool) -> list[list[_Record]]:
     return runs
 
 
+def _record_samples(con: Any, run: list[_Record], path: Path, dtype: str) -> Any:
+    """The samples of each record of ``run`` in turn, decoded one blob at a time."""
+    from vallenae.io.compression import decode_data_blob
+
+    for r in run:
+        blob = query(con, "SELECT Data FROM tr_data WHERE SetID = ?", (r.set_id,),
+                     path=path)[0][0]
+        try:
+            counts = decode_data_blob(blob, int(r.fmt), float(r.tr_mV), raw=True)
+        except Exception as exc:
+            raise FormatError(f"{path}: TRAI {r.trai}: cannot decode samples "
+                              f"({type(exc).__name__}: {exc})") from None
+        if len(counts) != int(r.n):
+            raise FormatError(f"{path}: TRAI {r.trai}: {len(counts)} samples decoded, "
+                              f"header says {r.n}; the file is damaged")
+        if dtype == "int16":
+            yield np.asarray(counts, dtype=np.int16)
+        else:  # the same product vallenae forms, in the requested precision
+            yield np.multiply(counts, 1e-3 * float(r.tr_mV), dtype=dtype)
+
+
 def read_tradb(
     filename: str | os.PathLike[str],
     headonly: bool = False,
@@ -159,6 +184,7 @@ def read_tradb(
     merge: bool = True,
     pridb: str | os.PathLike[str] | Literal["auto"] | None = "auto",
     dtype: Literal["float32", "float64", "int16"] = "float32",
+    lazy: bool = True,
     **kwargs: Any,
 ) -> Stream:
     """Read a Vallen ``.tradb`` into a Stream (ObsPy ``readFormat`` for ``VALLEN``).
@@ -180,6 +206,9 @@ def read_tradb(
         Where the absolute time comes from (module docstring); None keeps times relative.
     dtype : {"float32", "float64", "int16"}
         Sample type: volts in float32 (default) or float64, or raw ADC counts.
+    lazy : bool
+        Long Traces (64 MiB of samples or more) come back as read-only scratch maps
+        (default, module docstring "Memory"); ``False`` assembles every Trace in memory.
     **kwargs
         Ignored (ObsPy passes its own options through).
 
@@ -196,7 +225,8 @@ def read_tradb(
     """
     from obspy import Stream, Trace, UTCDateTime
     from obspy.core.util import AttribDict
-    from vallenae.io.compression import decode_data_blob
+
+    from aeproc.io._scratch import assemble
 
     if dtype not in ("float32", "float64", "int16"):
         raise AeprocError(f"Unknown dtype {dtype!r}, must be one of: float32, float64, int16")
@@ -261,25 +291,8 @@ def read_tradb(
                 hdr["npts"] = n_total
                 traces.append(Trace(header=hdr))
                 continue
-            data = np.empty(n_total, dtype=dtype)
-            pos = 0
-            for r in run:
-                blob = query(con, "SELECT Data FROM tr_data WHERE SetID = ?", (r.set_id,),
-                             path=path)[0][0]
-                try:
-                    counts = decode_data_blob(blob, int(r.fmt), float(r.tr_mV), raw=True)
-                except Exception as exc:
-                    raise FormatError(f"{path}: TRAI {r.trai}: cannot decode samples "
-                                      f"({type(exc).__name__}: {exc})") from None
-                if len(counts) != int(r.n):
-                    raise FormatError(f"{path}: TRAI {r.trai}: {len(counts)} samples decoded, "
-                                      f"header says {r.n}; the file is damaged")
-                seg = data[pos:pos + len(counts)]
-                if dtype == "int16":
-                    seg[:] = counts
-                else:  # the same product vallenae forms, in the requested precision
-                    np.multiply(counts, 1e-3 * float(r.tr_mV), out=seg, dtype=dtype)
-                pos += len(counts)
+            data = assemble(_record_samples(con, run, path, dtype), n=n_total, dtype=dtype,
+                            source=path, min_bytes=None if lazy else 1 << 62)
             traces.append(Trace(data=data, header=hdr))
     finally:
         con.close()

@@ -68,6 +68,7 @@ def connect(path: str | os.PathLike[str], *, table: str, kind: str) -> sqlite3.C
     p = existing_file(path, what=f"Vallen {kind} file")
     if not is_sqlite(p):
         raise FormatError(f"{p}: not a Vallen {kind} (not an SQLite database)")
+    _check_length(p, kind)
     con = sqlite3.connect(f"file:{quote(str(p.resolve()))}?mode=ro", uri=True)
     try:
         names = {r[0] for r in con.execute("SELECT name FROM sqlite_master")}
@@ -78,6 +79,29 @@ def connect(path: str | os.PathLike[str], *, table: str, kind: str) -> sqlite3.C
         con.close()
         raise FormatError(f"{p}: not a Vallen {kind} (no table {table!r}; has {sorted(names)})")
     return con
+
+
+def _check_length(p: Path, kind: str) -> None:
+    """Refuse an SQLite file shorter than its header says (a cut copy or a full disk).
+
+    The 100-byte header holds the page size (offset 16) and, when valid (the change
+    counter at 24 equals the version-valid-for number at 92), the number of pages (28):
+    a file shorter than pages × page size has lost its end. SQLite reports such a file
+    as "malformed" on the queries that reach the missing pages; this check says plainly
+    that the file was cut, and how much is missing, before any query.
+    """
+    head = head_bytes(p, 100)
+    size = p.stat().st_size
+    if len(head) < 100:
+        raise FormatError(f"{p}: the {kind} is truncated ({size} bytes, shorter than the "
+                          "100-byte SQLite header)")
+    page = int.from_bytes(head[16:18], "big")
+    page = 65536 if page == 1 else page
+    pages = int.from_bytes(head[28:32], "big")
+    if head[24:28] == head[92:96] and pages and size < pages * page:
+        raise FormatError(f"{p}: the {kind} is truncated: {size} bytes, but its SQLite header "
+                          f"says {pages} pages of {page} bytes ({pages * page} bytes); the "
+                          "file was cut (copy it again from the acquisition PC)")
 
 
 def query(con: sqlite3.Connection, sql: str, args: tuple = (), *, path: Any) -> list[tuple]:

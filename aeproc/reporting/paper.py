@@ -260,18 +260,21 @@ class PaperResult:
 
 
 def _check_out_dir(out_dir: str | os.PathLike) -> Path:
+    """The output checks of detect/report/stack (:func:`aeproc.core.outputs.check_output`).
+
+    Before any computing: the folder is made and a file is created in it and removed (a
+    real write, not ``os.access``), and a path that is a file is refused. ``reproduce``
+    reads no input file, so there is nothing it could overwrite but its own outputs.
+    """
+    from aeproc.core.outputs import check_output
+
     out = Path(out_dir)
     try:
-        out.mkdir(parents=True, exist_ok=True)
-    except (OSError, ValueError) as exc:
-        raise AeprocError(f"output folder {str(out)!r} cannot be created: "
-                          f"{exc.strerror or exc}" if isinstance(exc, OSError) else
-                          f"output folder {str(out)!r} is not valid: {exc}") from None
-    if not out.is_dir():
-        raise AeprocError(f"output folder {str(out)!r} is not a folder")
-    if not os.access(out, os.W_OK | os.X_OK):
-        raise AeprocError(f"output folder {str(out)!r} is not writable")
-    return out
+        return check_output(out, what="paper output folder", folder=True)
+    except ValueError as exc:
+        if isinstance(exc, AeprocError):
+            raise
+        raise AeprocError(f"paper output folder {str(out)!r} is not valid: {exc}") from None
 
 
 def write_text(path: Path, text: str) -> Path:
@@ -316,15 +319,16 @@ def reproduce(out_dir: str | os.PathLike, *, mode: Literal["quick", "full"] = "f
     -------
     PaperResult
     """
-    from aeproc.reporting import paper_plots as pp
     from aeproc.reporting.figures import figure_options
-    from aeproc.reporting.paper_summary import summary_csv, summary_rows
-    from models.shear_zone import paper_figures
 
     s = settings(mode, seed=seed)
     fmt, dpi = figure_options(fig_format, s.dpi if dpi is None else dpi)
     s = replace(s, dpi=dpi, fig_format=fmt)
-    out = _check_out_dir(out_dir)
+    out = _check_out_dir(out_dir)  # before the heavy imports and any computing
+    from aeproc.reporting import paper_plots as pp
+    from aeproc.reporting.paper_summary import summary_csv, summary_rows
+    from models.shear_zone import paper_figures
+
     res = PaperResult(out_dir=out, settings=s)
     bar = None
     if progress:
