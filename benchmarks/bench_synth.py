@@ -12,6 +12,13 @@ Tables:
    sharing can bias is the V·s *distribution*, measured by its KS distance (bank sizes 1–64).
 3. Throughput of a whole preset scene (force + accelerometer + piezo), shared versus
    per-event, with peak traced memory.
+4. The command users run, ``aeproc synth <scene> -o DIR`` in a fresh process (start-up,
+   imports, compiled kernels and the write included), on the shipped sample's scene:
+   the previous event-by-event code (run through the same command with the previous
+   ``_per_event_waves`` patched in and one thread) against the current batched code,
+   best of 3, alternating, with the real-time factor; and the inner API ``synth(scene)``
+   in one warm process, both codes, ``workers`` 1 and 2, with the largest difference of
+   the records (0: bit-identical).
 
 Usage::
 
@@ -20,7 +27,10 @@ Usage::
 
 from __future__ import annotations
 
+import shutil
+import subprocess
 import sys
+import tempfile
 import time
 import tracemalloc
 from pathlib import Path
@@ -33,6 +43,65 @@ from aeproc.reporting.demo import sample_scene
 from aeproc.synthesis import waveforms as sw
 from aeproc.synthesis.scene import Scene
 from aeproc.synthesis.synth import synth
+
+REPO = Path(__file__).resolve().parents[1]
+SAMPLE_SCENE = REPO / "sample_waveforms" / "glass-4mm-60kPa" / "scene.toml"
+
+#: The previous event-by-event ``_per_event_waves`` (one FFT convolution and one friction
+#: draw per event), kept as source so that a fresh process can patch it in without
+#: importing this module; ``use_previous()`` also pins ``workers=1`` (noise drawn inline).
+PREVIOUS = '''
+import functools, math
+import numpy as np
+from aeproc.synthesis import synth as _sm
+from aeproc.synthesis import waveforms as _sw
+
+
+def previous_per_event_waves(scene, src, sensor, cache, gain, rng, workers=1):
+    ex = scene.excitation
+    chains = {}
+    waves = []
+    e_ratio = src["source_energy"].to_numpy(float) / scene.reference_energy
+    for st, kind, er, gn in zip(src["structure"], src["excitation"], e_ratio, gain,
+                                strict=True):
+        if (st, kind) not in chains:
+            chains[(st, kind)] = _sw.SensorChain(_sm._structure(st, scene, cache), sensor,
+                                                 scene, kind, cache=cache)
+        chain = chains[(st, kind)]
+        if gn <= 0:
+            waves.append(np.zeros(0))
+            continue
+        if kind == "collision":
+            f = _sw.collision_force(scene, speed_m_s=ex.impact_speed_m_s * math.sqrt(er),
+                                    fs=chain.fs_model)
+        else:
+            f = _sw.friction_forces(scene, rms_force_N=ex.friction_rms_force_N * math.sqrt(er),
+                                    fs=chain.fs_model, n=1, rng=rng)[0]
+        w = chain.shared(f) * math.sqrt(gn)
+        waves.append(_sw.trim(w, tol=scene.synthesis.template_tol)[0])
+    return waves
+
+
+def use_previous():
+    """Patch the previous code into aeproc.synthesis.synth (undo with the returned call)."""
+    saved = (_sm._per_event_waves, _sm.synth)
+    _sm._per_event_waves = previous_per_event_waves
+    _sm.synth = functools.partial(saved[1], workers=1)
+
+    def undo():
+        _sm._per_event_waves, _sm.synth = saved
+    return undo
+'''
+
+#: A fresh process running the ``aeproc`` command; argv[1] "previous" patches PREVIOUS in.
+_RUNNER = """
+import sys
+if sys.argv[1] == "previous":
+    exec(compile(sys.argv[2], "previous", "exec"), ns := {})
+    ns["use_previous"]()
+from aeproc.cli import main
+sys.exit(main(sys.argv[3:]))
+"""
 
 PZT = {"name": "PZT", "role": "hf", "fs_Hz": 1e6, "band_Hz": [30e3, 80e3],
        "position_m": [0.0, 0.0, 0.03], "quantity": "velocity", "sensitivity": 100.0,
@@ -169,10 +238,150 @@ def table_throughput(quick: bool) -> str:
     return "\n".join(rows)
 
 
+def _previous():
+    ns: dict = {}
+    exec(compile(PREVIOUS, "previous", "exec"), ns)
+    return ns["use_previous"]
+
+
+def _command(code: str, scene: Path, out: Path, extra: list[str]) -> float:
+    """Wall time (s) of one fresh ``aeproc synth`` process (start-up and write included)."""
+    shutil.rmtree(out, ignore_errors=True)
+    t0 = time.perf_counter()
+    subprocess.run([sys.executable, "-c", _RUNNER, code, PREVIOUS, "synth", str(scene),
+                    "-o", str(out), *extra], check=True, capture_output=True, cwd=REPO)
+    return time.perf_counter() - t0
+
+
+def _max_diff(a, b) -> float:
+    return max(float(np.max(np.abs(x.data.astype(float) - y.data.astype(float))))
+               for x, y in zip(a, b, strict=True))
+
+
+def table_command(quick: bool) -> str:
+    """The command users run, fresh processes, previous against current code."""
+    from aeproc.io import hdf5
+
+    repeat = 2 if quick else 3
+    duration = 10.0
+    rows = [f"| code | record (s) | wall, best of {repeat} (s) | × real time | speed-up vs "
+            "previous | max abs. difference of the records (V) |",
+            "|---|---:|---:|---:|---:|---:|"]
+    with tempfile.TemporaryDirectory() as tmp:
+        outs = {c: Path(tmp) / c for c in ("previous", "current")}
+        best = {c: float("inf") for c in outs}
+        for _ in range(repeat):  # alternating: a burst of load hits both
+            for code, out in outs.items():
+                best[code] = min(best[code], _command(code, SAMPLE_SCENE, out, []))
+        diff = _max_diff(hdf5.read_stream(outs["previous"] / "waveforms.h5"),
+                         hdf5.read_stream(outs["current"] / "waveforms.h5"))
+        start = min(_command("current", SAMPLE_SCENE, Path(tmp) / "short",
+                             ["--duration-s", "0.01"]) for _ in range(repeat))
+    for code in outs:
+        ratio = best["previous"] / best[code]
+        d = "—" if code == "previous" else f"{diff:.1e}"
+        rows.append(f"| {code} | {duration:g} | {best[code]:.2f} | {duration / best[code]:.2f} "
+                    f"| {ratio:.2f}× | {d} |")
+    rows.append(f"| current, `--duration-s 0.01` (the fixed start-up cost) | 0.01 | {start:.2f} "
+                f"| — | — | — |")
+    marginal = max(best["current"] - start, 1e-9)
+    rows.append("")
+    rows.append(f"Beyond the fixed start-up cost ({start:.1f} s: Python, numpy, scipy.signal, "
+                f"pandas, ObsPy, h5py, numba's cached kernels, the bundle), the current command "
+                f"makes the 10 s record in {marginal:.2f} s: {duration / marginal:.1f}× real time "
+                f"(previous: {duration / max(best['previous'] - start, 1e-9):.1f}×).")
+    return "\n".join(rows)
+
+
+def table_api(quick: bool) -> str:
+    """``synth(scene)`` in one warm process: previous against current code, workers 1 and 2."""
+    from aeproc.synthesis.scene import load_scene
+
+    repeat = 2 if quick else 3
+    scene = load_scene(SAMPLE_SCENE)
+    use_previous = _previous()
+    synth(scene)  # warm: imports, compiled kernels
+    runs = {}
+    for _ in range(repeat):  # alternating rounds
+        undo = use_previous()
+        try:
+            runs.setdefault("previous (event by event, 1 thread)", []).append(
+                _timed(lambda: synth(scene, workers=1)))
+        finally:
+            undo()
+        for w in (1, 2):
+            runs.setdefault(f"current, workers={w}", []).append(
+                _timed(lambda w=w: synth(scene, workers=w)))
+    ref_name = "previous (event by event, 1 thread)"
+    ref = runs[ref_name][0][0]
+    t_ref = min(t for _, t in runs[ref_name])
+    rows = [f"| code | wall, best of {repeat} (s) | × real time | speed-up vs previous | "
+            "max abs. difference of the records (V) | truth identical |",
+            "|---|---:|---:|---:|---:|:---:|"]
+    for name, res in runs.items():
+        r, t = res[0][0], min(t for _, t in res)
+        same = all(r.truth[c].equals(ref.truth[c]) for c in r.truth.columns)
+        rows.append(f"| {name} | {t:.2f} | {scene.duration_s / t:.1f} | {t_ref / t:.2f}× | "
+                    f"{_max_diff(ref.stream, r.stream):.1e} | {'yes' if same else 'no'} |")
+    r = runs["current, workers=2"][0][0]
+    stages = ", ".join(f"{k} {v:.2f} s" for k, v in r.timings_s.items())
+    rows += ["", f"Stages of the current code (workers=2, one run): {stages}."]
+    return "\n".join(rows)
+
+
+def table_convolution(quick: bool) -> str:
+    """The ``convolution`` knob: time and difference of the records, fft / direct / auto."""
+    from aeproc.synthesis.scene import load_scene
+
+    repeat = 1 if quick else 3
+    base = load_scene(SAMPLE_SCENE)
+    raw = base.updated({"synthesis": {"dtype": "float64"},
+                        "sensors": {x.name: {"lsb_V": 0.0} for x in base.sensors}})
+    synth(raw)  # warm
+    runs, f32 = {}, {}
+    for _ in range(repeat):  # alternating rounds
+        for m in ("fft", "direct", "auto"):
+            sc = raw.updated({"synthesis": {"convolution": m}})
+            runs.setdefault(m, []).append(_timed(lambda sc=sc: synth(sc)))
+    for m in runs:
+        f32[m] = synth(base.updated({"synthesis": {"convolution": m}})).stream
+    rows = [f"| convolution | wall, best of {repeat} (s) | time / fft | max abs. difference "
+            "vs fft / trace peak (float64, no ADC step) | vs direct | float32 sample record "
+            "identical to fft |", "|---|---:|---:|---:|---:|:---:|"]
+    t_fft = min(t for _, t in runs["fft"])
+
+    def rel(a, b):
+        return max(float(np.max(np.abs(x.data - y.data)) / np.max(np.abs(x.data)))
+                   for x, y in zip(a, b, strict=True))
+
+    ref, direct = runs["fft"][0][0].stream, runs["direct"][0][0].stream
+    for m, res in runs.items():
+        r, t = res[0][0], min(t for _, t in res)
+        same = all(np.array_equal(x.data, y.data) for x, y in zip(f32["fft"], f32[m],
+                                                                   strict=True))
+        rows.append(f"| {m} | {t:.2f} | {t / t_fft:.2f} | {rel(ref, r.stream):.1e} | "
+                    f"{rel(direct, r.stream):.1e} | {'yes' if same else 'no'} |")
+    return "\n".join(rows)
+
+
 def main(quick: bool = False) -> str:
     """Run the synth benchmarks; return the markdown section."""
     parts = [
         "## synth: reuse of responses and templates",
+        "",
+        "Times are wall times on a shared machine; compare the rows of one table (measured "
+        "in the same run, alternating, best of 3), not absolute times across runs. The whole-"
+        "scene table at the end runs under tracemalloc, which slows allocation-heavy code.",
+        "",
+        "### The command users run: `aeproc synth sample_waveforms/glass-4mm-60kPa/scene.toml "
+        "-o DIR` (fresh process, write included)",
+        table_command(quick),
+        "",
+        "### Inner API: `synth(scene)` on the sample's scene, warm process",
+        table_api(quick),
+        "",
+        "### `[synthesis] convolution`: FFT against the direct sums (sample scene)",
+        table_convolution(quick),
         "",
         "### Kernel reuse (exact) vs a fresh `respond` per event, piezo at 1 MHz",
         table_kernels(quick),
@@ -191,7 +400,11 @@ def main(quick: bool = False) -> str:
         "as sharing for sparse scenes. `\"shared\"` (with `friction_bank = 64`) is the knob "
         "for dense scenes (1 mm beads): it ignores the speed dependence of the Hertz contact "
         "time (t_c ∝ v^-1/5), which table 2 shows as the V·s difference of collision events; "
-        "a small friction bank biases the V·s distribution (table 3).",
+        "a small friction bank biases the V·s distribution (table 3). "
+        "`convolution = \"fft\"` (default) keeps the records and the truth of the previous "
+        "event-by-event code bit for bit; `\"direct\"` and `\"auto\"` differ from it by "
+        "~1e-15 of a trace's peak (float64) and give the same float32 sample records. "
+        "`workers` changes no bit; keep 1 (default) on a shared machine.",
     ]
     return "\n".join(parts)
 

@@ -354,6 +354,11 @@ class SynthesisSpec:
     faster for dense scenes, but a collision template ignores the speed dependence of the
     contact time (t_c ∝ v^-1/5), which changes HF V·s by ~10 % (median) for the energy
     spread of a bundle.
+
+    ``convolution`` is how an event's force meets the kernels (per-event templates):
+    ``"fft"`` (default: the FFT convolution of ``scipy.signal.fftconvolve``, whose round-off
+    is ~1e-16 of a waveform's peak, on every sample), ``"direct"`` (the sums themselves, at
+    the kept samples only) or ``"auto"`` (the cheaper of the two per batch of events).
     """
 
     templates: Literal["shared", "per_event"] = "per_event"
@@ -362,6 +367,7 @@ class SynthesisSpec:
     max_template_s: float = 0.02
     filter_order: int = 4
     dtype: Literal["float32", "float64"] = "float32"
+    convolution: Literal["fft", "direct", "auto"] = "fft"
 
     FIELDS: ClassVar[_FieldMap] = {
         "templates": (_choice(("per_event", "shared")), "per_event"),
@@ -370,6 +376,7 @@ class SynthesisSpec:
         "max_template_s": (_pos, 0.02),
         "filter_order": (_int(1), 4),
         "dtype": (_choice(("float32", "float64")), "float32"),
+        "convolution": (_choice(("fft", "direct", "auto")), "fft"),
     }
 
 

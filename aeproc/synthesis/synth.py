@@ -32,6 +32,14 @@ Steps 1 and 2 are in :mod:`aeproc.synthesis.sources`, the waveform templates of 
 :mod:`aeproc.synthesis.waveforms`, step 4 in :mod:`aeproc.synthesis.truth`; :func:`synth` puts
 them together.
 
+Speed: per-event waveforms are computed in batches of one structure, excitation and force
+length (one batched FFT per batch against the kernel's spectrum, computed once; or, with
+``[synthesis] convolution = "direct"``/``"auto"``, compiled sums at the kept samples only),
+the friction forces of a channel in one draw, and the band noise of a channel in a second
+thread (``workers``). With the default ``convolution = "fft"`` the records and the truth are
+those of the event-by-event computation, bit for bit (``tests/aeproc/synthesis/test_fast_synth.py``;
+``benchmarks/bench_synth.py`` measures both).
+
 Randomness: one ``numpy.random.Generator`` (from ``scene.seed`` unless given) is split
 into independent child streams for the bundle, the class/excitation draws, the
 precursor, the friction bank, per-event draws and each sensor's noise, so that
@@ -157,6 +165,7 @@ def synth(
     compression: str | None = None,
     duration_s: float | None = None,
     progress: bool = False,
+    workers: int | None = None,
 ) -> SynthResult:
     """Synthesize the experiment a scene describes.
 
@@ -176,6 +185,12 @@ def synth(
         Override the scene's ``duration_s`` (validated as the scene's own value).
     progress : bool
         A progress bar over the stages: the sources, each recorded sensor, the writing.
+    workers : int, optional
+        Threads: the band noise of an AE channel is drawn in a second thread while its
+        events are computed, and the events' FFTs run on ``workers`` threads
+        (``scipy.fft``). Default 1: everything in the calling thread (on the shared
+        2-core benchmark machine 2 was not faster, ``benchmarks/bench_synth.py``). Not a
+        fidelity knob: the result is the same, bit for bit, for any number.
 
     Returns
     -------
@@ -204,6 +219,9 @@ def synth(
     if not isinstance(rng, np.random.Generator):
         raise AeprocError(f"rng must be a numpy.random.Generator or int, got {type(rng).__name__}")
     streams = dict(zip(_STREAMS, rng.spawn(len(_STREAMS)), strict=True))
+    workers = 1 if workers is None else int(workers)
+    if workers < 1:
+        raise AeprocError(f"workers must be a whole number ≥ 1, got {workers!r}")
     timings: dict[str, float] = {}
 
     recorded = scene.recorded_sensors()
@@ -236,7 +254,7 @@ def synth(
             data = _force_volts(scene, stress, sensor, noise_rngs[sensor.name])
         else:
             data, rows = _ae_channel(scene, plan, sources, sensor, cache, streams,
-                                     noise_rngs[sensor.name])
+                                     noise_rngs[sensor.name], workers)
             truth_parts.append(rows)
         traces.append(_trace(scene, sensor, data))
         timings[sensor.name] = time.perf_counter() - t1
@@ -364,7 +382,30 @@ def _bank_rng(parent: np.random.Generator, structure: str) -> np.random.Generato
 
 def _ae_channel(scene: Scene, plan: Plan, src: pd.DataFrame, sensor: SensorSpec,
                 cache: dict[str, Any], streams: dict[str, np.random.Generator],
-                noise_rng: np.random.Generator) -> tuple[np.ndarray, pd.DataFrame]:
+                noise_rng: np.random.Generator,
+                workers: int = 1) -> tuple[np.ndarray, pd.DataFrame]:
+    fs = sensor.fs_Hz
+    n = n_samples(scene, sensor)
+    if sensor.noise_rms_V <= 0:
+        return _ae_events(scene, plan, src, sensor, cache, streams, workers, None)
+
+    def noise() -> np.ndarray:
+        return band_noise(n, sensor=sensor, fs=fs, order=scene.synthesis.filter_order,
+                          rng=noise_rng)
+
+    if workers < 2:
+        return _ae_events(scene, plan, src, sensor, cache, streams, workers, noise())
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(max_workers=1) as pool:  # numpy and scipy release the GIL
+        job = pool.submit(noise)
+        return _ae_events(scene, plan, src, sensor, cache, streams, workers, job)
+
+
+def _ae_events(scene: Scene, plan: Plan, src: pd.DataFrame, sensor: SensorSpec,
+               cache: dict[str, Any], streams: dict[str, np.random.Generator], workers: int,
+               noise: Any) -> tuple[np.ndarray, pd.DataFrame]:
+    """The events of one AE channel placed in its record, plus ``noise`` (array or future)."""
     from models.shear_zone import attenuation
 
     fs = sensor.fs_Hz
@@ -390,44 +431,70 @@ def _ae_channel(scene: Scene, plan: Plan, src: pd.DataFrame, sensor: SensorSpec,
     else:
         # the same per-event draws at every sensor: a fresh generator from one seed sequence
         ev_rng = np.random.default_rng(streams["per_event"].bit_generator.seed_seq)
-        waves = _per_event_waves(scene, src, sensor, cache, g * view, ev_rng)
+        waves = _per_event_waves(scene, src, sensor, cache, g * view, ev_rng, workers)
     record = np.zeros(n + max((w.size for w in waves), default=0))
     for o, w in zip(onset, waves, strict=True):
         if o < n and w.size:
             record[o:o + w.size] += w
     record = record[:n]
-    if sensor.noise_rms_V > 0:
-        record += band_noise(n, sensor=sensor, fs=fs, order=scene.synthesis.filter_order,
-                             rng=noise_rng)
     rows = _truth_rows(scene, src, sensor, waves, onset, received, g, view)
+    if noise is not None:  # the noise thread has run meanwhile
+        record += noise if isinstance(noise, np.ndarray) else noise.result()
     return record, rows
 
 
 def _per_event_waves(scene: Scene, src: pd.DataFrame, sensor: SensorSpec,
                      cache: dict[str, Any], gain: np.ndarray,
-                     rng: np.random.Generator) -> list[np.ndarray]:
-    """Each event's own force (collision speed ∝ √energy, a fresh friction draw), reused kernels."""
+                     rng: np.random.Generator, workers: int = 1) -> list[np.ndarray]:
+    """Each event's own force (collision speed ∝ √energy, a fresh friction draw), reused kernels.
+
+    Events are computed in batches of one structure, excitation and force length
+    (:meth:`~aeproc.synthesis.waveforms.SensorChain.shared_rows`); the friction draws are
+    made in event order, as one ``friction_forces`` call per event would make them, so
+    the waveforms are those of the event-by-event computation, bit for bit.
+    """
     ex = scene.excitation
-    chains = {}
-    waves = []
+    structure = src["structure"].to_numpy(str)
+    kind = src["excitation"].to_numpy(str)
     e_ratio = src["source_energy"].to_numpy(float) / scene.reference_energy
-    for st, kind, er, gn in zip(src["structure"], src["excitation"], e_ratio, gain, strict=True):
-        if (st, kind) not in chains:
-            chains[(st, kind)] = sw.SensorChain(_structure(st, scene, cache), sensor, scene,
-                                                 kind, cache=cache)
-        chain = chains[(st, kind)]
-        if gn <= 0:
-            waves.append(np.zeros(0))
-            continue
-        if kind == "collision":
-            f = sw.collision_force(scene, speed_m_s=ex.impact_speed_m_s * math.sqrt(er),
-                                   fs=chain.fs_model)
-        else:
-            f = sw.friction_forces(scene, rms_force_N=ex.friction_rms_force_N * math.sqrt(er),
-                                   fs=chain.fs_model, n=1, rng=rng)[0]
-        w = chain.shared(f) * math.sqrt(gn)  # reused kernels: exact, see SensorChain
-        waves.append(sw.trim(w, tol=scene.synthesis.template_tol)[0])
+    gain = np.asarray(gain, dtype=float)
+    live = gain > 0
+    waves: list[np.ndarray] = [np.zeros(0)] * len(src)
+    chains = {key: sw.SensorChain(_structure(key[0], scene, cache), sensor, scene, key[1],
+                                  cache=cache)
+              for key in dict.fromkeys(zip(structure, kind, strict=True))}
+    if not chains:
+        return waves
+    fs_model = next(iter(chains.values())).fs_model
+    forces: dict[int, np.ndarray] = {}
+    fric = np.flatnonzero(live & (kind == "friction"))
+    rows = sw.friction_force_rows(
+        scene, rms_force_N=ex.friction_rms_force_N * np.sqrt(e_ratio[fric]), fs=fs_model,
+        rng=rng)
+    forces.update(zip(fric.tolist(), rows, strict=True))
+    for i in np.flatnonzero(live & (kind == "collision")).tolist():
+        forces[i] = _collision(scene, ex.impact_speed_m_s * math.sqrt(e_ratio[i]), fs_model,
+                               cache)
+    groups: dict[tuple[str, str, int], list[int]] = {}
+    for i in np.flatnonzero(live).tolist():
+        groups.setdefault((structure[i], kind[i], forces[i].size), []).append(i)
+    for (st, kd, _), idx in groups.items():
+        chain = chains[(st, kd)]
+        w = chain.shared_rows(np.stack([forces[i] for i in idx]),
+                              convolution=scene.synthesis.convolution, workers=workers)
+        w *= np.sqrt(gain[idx])[:, None]  # reused kernels: exact, see SensorChain
+        for i, wi in zip(idx, sw.trim_rows(w, tol=scene.synthesis.template_tol,
+                                           n_full=chain.n_out), strict=True):
+            waves[i] = wi
     return waves
+
+
+def _collision(scene: Scene, speed_m_s: float, fs: float, cache: dict[str, Any]) -> np.ndarray:
+    """The collision force at ``speed_m_s`` (computed once per speed and rate, then reused)."""
+    key = f"collision:{speed_m_s!r}:{fs!r}"
+    if key not in cache:
+        cache[key] = sw.collision_force(scene, speed_m_s=speed_m_s, fs=fs)
+    return cache[key]
 
 
 def band_noise(n: int, *, sensor: SensorSpec, fs: float, order: int,

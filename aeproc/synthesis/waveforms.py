@@ -166,6 +166,53 @@ def friction_forces(scene: Scene, *, rms_force_N: float, fs: float, n: int,
     ]
 
 
+def friction_force_rows(scene: Scene, *, rms_force_N: np.ndarray, fs: float,
+                        rng: np.random.Generator) -> np.ndarray:
+    """One 1/f² friction force history per entry of ``rms_force_N`` (N), as rows.
+
+    Row ``i`` equals, bit for bit, the ``i``-th of as many consecutive
+    ``models.grain.excitation.friction_force`` calls with the same ``rng`` (the same
+    draws, in the same order; one batched inverse FFT instead of one call per event).
+    """
+    from models.grain import excitation
+
+    ex = scene.excitation
+    window = None if ex.friction_window == "none" else ex.friction_window
+    band = (ex.friction_band_Hz[0], min(ex.friction_band_Hz[1], fs / 2))
+    rms = np.asarray(rms_force_N, dtype=float)
+    if rms.size == 0:
+        return np.zeros((0, round(ex.friction_duration_s * fs)))
+    # one call checks the arguments exactly as every event's own call would
+    excitation.friction_force(duration_s=ex.friction_duration_s, fs=fs,
+                              rms_force_N=float(rms.min()), band_Hz=band, window=window,
+                              rng=np.random.default_rng(0))
+    n = round(ex.friction_duration_s * fs)
+    freqs = np.fft.rfftfreq(n, d=1.0 / fs)
+    inband = (freqs >= band[0]) & (freqs <= band[1])
+    amp = np.zeros(freqs.size)
+    amp[inband] = 1.0 / freqs[inband]
+    z = rng.standard_normal((rms.size, 2, freqs.size))  # per event: real parts, then imaginary
+    coef = amp * (z[:, 0] + 1j * z[:, 1])
+    if n % 2 == 0:
+        coef[:, -1] = coef[:, -1].real
+    x = np.fft.irfft(coef, n=n, axis=-1)
+    x *= rms[:, None] / np.sqrt(np.mean(x**2, axis=1, keepdims=True))
+    if window == "hamming":
+        x *= np.hamming(n)
+    return x
+
+
+#: Complex FFT bins a batch of :meth:`SensorChain.shared_rows` holds at once (bounds memory).
+_BATCH_BINS = 1 << 21
+
+
+def _fft_len(n: int) -> int:
+    """``scipy.signal.fftconvolve``'s FFT length for a full convolution of ``n`` samples."""
+    from scipy import fft
+
+    return fft.next_fast_len(n, True)
+
+
 #: Bytes per template sample at least held at once (four float64 arrays).
 _TEMPLATE_BYTES_PER_SAMPLE = 32
 
@@ -252,6 +299,71 @@ class SensorChain:
             volts[: y.size] += y
         return volts[:: self.k]
 
+    def shared_rows(self, forces_N: np.ndarray, *, convolution: str = "fft",
+                    workers: int = 1) -> np.ndarray:
+        """:meth:`shared` of every row of ``forces_N`` (forces of one length), as rows.
+
+        Only the samples the convolution can reach are returned: the columns beyond
+        ``out.shape[1]`` of :meth:`shared`'s output are zeros. ``convolution``:
+
+        - ``"fft"``: :meth:`shared`'s own algorithm, bit for bit — the kernel's spectrum
+          computed once per FFT length, the rows' FFTs as one batch (the same pocketfft
+          transforms as ``scipy.signal.fftconvolve`` row by row) on ``workers`` threads;
+        - ``"direct"``: the sums ``Σ_j f[j] g[m k − j]`` at the kept samples only
+          (compiled, :mod:`aeproc.synthesis._conv_kernels`): no FFT round-off, which
+          ``"fft"`` spreads over every sample at ~1e-16 of the waveform's peak; it skips
+          the ``k − 1`` samples of ``k`` that the decimation drops;
+        - ``"auto"``: per batch, whichever of the two needs fewer operations.
+        """
+        g0, g1 = self.band_kernels
+        f = np.asarray(forces_N, dtype=float)[:, : self.n_model]
+        m, size = f.shape
+        conv = size - 1 + g1.size - 1 if size > 1 else 0
+        support = min(self.n_model, max(g0.size, conv))
+        k = self.k
+        # only the samples kept by the decimation: the same sums as shared()'s, at those samples
+        volts = np.zeros((m, len(range(0, support, k))))
+        volts[:, : len(range(0, g0.size, k))] = f[:, :1] * g0[::k]
+        if size > 1:
+            reach = min(conv, self.n_model)
+            n_out = len(range(0, reach, k))
+            nfft = _fft_len(conv)
+            if convolution == "auto":  # multiply-adds of the direct sums vs the two FFTs
+                direct = (size - 1) * n_out <= 3.0 * nfft * math.log2(nfft)
+                convolution = "direct" if direct else "fft"
+            if convolution == "direct":
+                volts[:, :n_out] += self._direct(f[:, 1:], n_out)
+            else:
+                volts[:, :n_out] += self._fft(f[:, 1:], nfft, reach, workers)
+        return volts
+
+    def _direct(self, f1: np.ndarray, n_out: int) -> np.ndarray:
+        from aeproc.synthesis import _conv_kernels
+
+        tables = self.__dict__.setdefault("_phase_tables", {})
+        if n_out not in tables:
+            tables[n_out] = _conv_kernels.phases(self.band_kernels[1], self.k, n_out)
+        return _conv_kernels.decimated(np.ascontiguousarray(f1), tables[n_out], self.k, n_out)
+
+    def _fft(self, f1: np.ndarray, nfft: int, reach: int, workers: int) -> np.ndarray:
+        from scipy import fft
+
+        specs = self.__dict__.setdefault("_kernel_ffts", {})
+        if nfft not in specs:
+            specs[nfft] = fft.rfft(self.band_kernels[1], nfft)
+        spec = specs[nfft]
+        step = max(1, _BATCH_BINS // spec.size)
+        parts = []
+        for i in range(0, f1.shape[0], step):
+            spec_f = fft.rfft(f1[i:i + step], nfft, axis=-1, workers=workers) * spec
+            parts.append(fft.irfft(spec_f, nfft, axis=-1, workers=workers)[:, :reach:self.k])
+        return np.concatenate(parts) if parts else np.zeros((0, len(range(0, reach, self.k))))
+
+    @property
+    def n_out(self) -> int:
+        """Samples of :meth:`shared`'s output (``n_model`` decimated by ``k``)."""
+        return len(range(0, self.n_model, self.k))
+
     def exact(self, force_N: np.ndarray) -> np.ndarray:
         """Volts at the sensor rate for ``force_N`` by a fresh ``respond`` computation.
 
@@ -286,4 +398,28 @@ def trim(waveforms: np.ndarray, *, tol: float, taper: bool = True) -> np.ndarray
     if taper and n == w.shape[1] and n >= 10:
         m = n // 10
         out[:, n - m:] *= 0.5 * (1.0 + np.cos(np.pi * np.arange(1, m + 1) / m))
+    return out
+
+
+def trim_rows(waveforms: np.ndarray, *, tol: float, n_full: int) -> list[np.ndarray]:
+    """:func:`trim` of each row on its own (bit for bit), as a list of arrays.
+
+    ``n_full`` is the length the rows stand for (columns beyond ``waveforms.shape[1]`` are
+    zeros): a row whose cut falls there is tapered as :func:`trim` tapers it.
+    """
+    w = np.asarray(waveforms, dtype=float)
+    if w.shape[0] == 0:
+        return []
+    a = np.abs(w)
+    peak = np.max(a, axis=1, keepdims=True)
+    above = a > tol * np.where(peak > 0, peak, np.inf)
+    last = w.shape[1] - np.argmax(above[:, ::-1], axis=1)
+    lengths = np.where(above.any(axis=1), last, 1)
+    out = []
+    for row, n in zip(w, lengths.tolist(), strict=True):
+        r = np.array(row[:n])
+        if n == n_full and n >= 10:
+            m = n // 10
+            r[n - m:] *= 0.5 * (1.0 + np.cos(np.pi * np.arange(1, m + 1) / m))
+        out.append(r)
     return out
