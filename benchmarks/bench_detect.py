@@ -45,13 +45,18 @@ THR_ON, THR_OFF = 4.0, 1.5
 THRESHOLD_V = 8e-3  # 8 × the noise σ
 NOISE_V = 1e-3
 CHUNK = 1 << 22
+#: the command-line rows: `aeproc detect` as the issue measures it (50 µs / 1 ms at 1 MHz)
+CLI_STA_S, CLI_LTA_S, CLI_RATE_PER_S = 50e-6, 1e-3, 300.0
+CLI_ARGS = ["--method", "recursive_stalta", "--sta-s", f"{CLI_STA_S:g}", "--lta-s",
+            f"{CLI_LTA_S:g}", "--thr-on", f"{THR_ON:g}", "--thr-off", f"{THR_OFF:g}"]
 
 
 # ------------------------------------------------------------------ the record
 
 
-def _generate(n: int, seed: int = 7, dtype: type = np.float32) -> np.ndarray:
-    """Noise with bursts, built block by block."""
+def _generate(n: int, seed: int = 7, dtype: type = np.float32,
+              rate_per_s: float = 20.0) -> np.ndarray:
+    """Noise with bursts (``rate_per_s`` of them per second), built block by block."""
     rng = np.random.default_rng(seed)
     x = np.empty(n, dtype=dtype)
     step = 10_000_000
@@ -60,7 +65,7 @@ def _generate(n: int, seed: int = 7, dtype: type = np.float32) -> np.ndarray:
         x[lo:hi] = rng.standard_normal(hi - lo, dtype=dtype) * dtype(NOISE_V)
     t = np.arange(2000) / FS
     burst = (np.sin(2 * np.pi * 150e3 * t) * np.exp(-t / 200e-6)).astype(dtype)
-    n_bursts = int(20 * n / FS)  # 20 bursts per second
+    n_bursts = int(rate_per_s * n / FS)
     for k in rng.integers(NLTA, n - len(t), n_bursts):
         x[k : k + len(t)] += dtype(rng.uniform(0.02, 0.2)) * burst
     return x
@@ -85,6 +90,20 @@ def _write(n: int, folder: Path) -> tuple[Path, Path]:
     ms = folder / "record.mseed"
     Stream([tr]).write(str(ms), format="MSEED", encoding="FLOAT32", reclen=4096)
     return h5, ms
+
+
+def _write_cli_record(n: int, folder: Path) -> Path:
+    """The record of the command-line rows: ~300 bursts per second, aeproc HDF5 only."""
+    from obspy import Stream, Trace, UTCDateTime
+
+    from aeproc.io.hdf5 import write_stream
+
+    x = _generate(n, seed=8, rate_per_s=CLI_RATE_PER_S)
+    tr = Trace(x, header={"sampling_rate": FS, "station": "AE1", "channel": "HHZ",
+                          "starttime": UTCDateTime(2024, 1, 1)})  # fmt: skip
+    h5 = folder / "cli.h5"
+    write_stream(Stream([tr]), h5)
+    return h5
 
 
 # ------------------------------------------------------------------ workers (subprocesses)
@@ -184,7 +203,7 @@ def _worker_fidelity(h5: str) -> dict:
         ref = ref_fn(x64, NSTA, NLTA)
         t_ref = time.perf_counter() - t0
         ref_on = np.asarray(trigger_onset(ref, THR_ON, THR_OFF)).reshape(-1, 2)
-        variants = [("whole, float64 (ObsPy)", x64, None, 40.0)]
+        variants = [("whole, float64 (one block; first call: numba start-up)", x64, None, 40.0)]
         warm = (2.0, 5.0, 10.0, 40.0) if method == "recursive" else (40.0,)
         variants += [(f"blocks, warmup {k:g} LTA, float64", x64, CHUNK, k) for k in warm]
         variants += [("blocks, warmup 40 LTA, float32 record", x32, CHUNK, 40.0)]
@@ -203,7 +222,56 @@ def _worker_fidelity(h5: str) -> dict:
     return {"n": len(x32), "rows": rows, "rss_mb": _rss_mb()}
 
 
-WORKERS = {"baseline": _worker_baseline, "aeproc": _worker_aeproc,
+def _worker_obspy_cf(h5: str) -> dict:
+    """ObsPy's ``recursive_sta_lta`` alone on the CLI record's samples (read untimed), best of 3."""
+    from obspy.signal.trigger import recursive_sta_lta
+
+    f, ds = _open_h5(h5)
+    with f:
+        x = ds[:]
+    nsta, nlta = round(CLI_STA_S * FS), round(CLI_LTA_S * FS)
+    best = float("inf")
+    for _ in range(3):
+        t0 = time.perf_counter()
+        cf = recursive_sta_lta(x, nsta, nlta)  # its float64 copy of the float32 samples included
+        best = min(best, time.perf_counter() - t0)
+        del cf
+    return {"n": len(x), "s": best}
+
+
+def _time_command(argv: list[str], repeat: int = 3) -> tuple[float, str]:
+    """Best wall time of ``argv`` in fresh processes, and its last stdout line."""
+    best, last = float("inf"), ""
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        out = subprocess.run(argv, capture_output=True, text=True, check=False)
+        best = min(best, time.perf_counter() - t0)
+        if out.returncode != 0:
+            raise RuntimeError(f"{argv[:3]} failed:\n{out.stderr[-3000:]}")
+        last = (out.stdout.strip().splitlines() or [""])[-1]
+    return best, last
+
+
+def _cli_rows(h5: Path, folder: Path) -> dict:
+    """`aeproc detect` (fresh process, reading included) against ObsPy's function alone."""
+    aeproc = str(Path(sys.executable).with_name("aeproc"))
+    res = {}
+    res["help_s"], _ = _time_command([aeproc, "detect", "--help"])
+    res["import_s"], _ = _time_command([sys.executable, "-c", "import aeproc.cli"])
+    rows = []
+    for _ in range(3):  # interleaved: each pair sees the same load on the shared machine
+        cmd = [aeproc, "detect", str(h5), "-o", str(folder / "cli_catalog.h5"), *CLI_ARGS]
+        t_cli, line = _time_command(cmd, repeat=1)
+        ref = _run_worker("obspy_cf", h5)
+        rows.append((t_cli, ref["s"], line))
+    res["cli_s"] = min(r[0] for r in rows)
+    res["obspy_s"] = min(r[1] for r in rows)
+    res["ratios"] = [r[1] / r[0] for r in rows]
+    res["line"], res["n"] = rows[-1][2], ref["n"]
+    return res
+
+
+WORKERS = {"obspy_cf": _worker_obspy_cf, "baseline": _worker_baseline, "aeproc": _worker_aeproc,
            "threshold": _worker_threshold, "fidelity": _worker_fidelity}  # fmt: skip
 
 
@@ -239,6 +307,11 @@ def main(quick: bool = False) -> str:
         thr = _run_worker("threshold", h5)
         fid = _run_worker("fidelity", str(n))
         sizes = (h5.stat().st_size / 1e6, ms.stat().st_size / 1e6)
+        gen = subprocess.run([sys.executable, __file__, "--generate-cli", str(n), str(folder)],
+                             capture_output=True, text=True, check=False)  # fmt: skip
+        if gen.returncode != 0:
+            raise RuntimeError(gen.stderr[-3000:])
+        cli = _cli_rows(folder / "cli.h5", folder)
 
     same_onsets = base["onsets"] == ours["onsets"]
     ss_rel = (
@@ -273,6 +346,29 @@ def main(quick: bool = False) -> str:
         "memory grows with the record (float32 samples + float64 copy + float64 function: "
         "20 bytes/sample); aeproc's is set by the block length.",
         "",
+        "### The command: `aeproc detect` against ObsPy's characteristic function alone",
+        "",
+        f"Record: {cli['n']:.3g} float32 samples at 1 MHz, ~{CLI_RATE_PER_S:g} bursts/s, aeproc "
+        f"HDF5. `aeproc detect cli.h5 -o cat.h5 {' '.join(CLI_ARGS)}` (frozen LTA, the "
+        "default) in a fresh process: start-up, reading, detection, features, catalog "
+        "written. Against ObsPy's `recursive_sta_lta` alone on the same float32 samples "
+        "(already in memory; its float64 copy included), in its own process. Three "
+        "interleaved pairs (the machine is shared), best of each side.",
+        "",
+        "| what | time (s) | throughput (MS/s) |",
+        "|---|---:|---:|",
+        f"| `aeproc detect` (whole command) | {cli['cli_s']:.2f} | "
+        f"{cli['n'] / cli['cli_s'] / 1e6:.0f} |",
+        f"| ObsPy `recursive_sta_lta` alone | {cli['obspy_s']:.2f} | "
+        f"{cli['n'] / cli['obspy_s'] / 1e6:.0f} |",
+        f"| ratio ObsPy function / whole command (goal ≥ 1) | "
+        f"{cli['obspy_s'] / cli['cli_s']:.2f} | pairs: "
+        f"{', '.join(f'{r:.2f}' for r in cli['ratios'])} |",
+        f"| `aeproc detect --help` (start-up) | {cli['help_s']:.2f} | |",
+        f"| `python -c 'import aeproc.cli'` | {cli['import_s']:.2f} | |",
+        "",
+        f"Output: {cli['line']}",
+        "",
         f"### STA/LTA fidelity ({fid['n']:.2g}-sample excerpt; error = max |cf/cf_ref − 1| "
         "against ObsPy on the whole float64 excerpt)",
         "",
@@ -286,8 +382,8 @@ def main(quick: bool = False) -> str:
         )
     lines += [
         "",
-        "Recommendation: keep `warmup_lta=40` (default; the recursive function equals the "
-        "whole-record one to round-off, onsets identical) and store records as float32 "
+        "The kernels carry the filters' state across blocks, so every warm-up gives the "
+        "whole-record function (`warmup_lta` is unused). Store records as float32 "
         "(half the I/O; the function then differs by the float32 rounding of the samples, "
         "~1e-7, which can move an onset only where cf touches a threshold).",
         "",
@@ -299,6 +395,8 @@ if __name__ == "__main__":
     if len(sys.argv) >= 2 and sys.argv[1] == "--worker":
         _preimport()
         print(json.dumps(WORKERS[sys.argv[2]](sys.argv[3])))
+    elif len(sys.argv) >= 2 and sys.argv[1] == "--generate-cli":
+        _write_cli_record(int(sys.argv[2]), Path(sys.argv[3]))
     elif len(sys.argv) >= 2 and sys.argv[1] == "--generate":
         _write(int(sys.argv[2]), Path(sys.argv[3]))
     else:

@@ -104,20 +104,22 @@ def noise_sigma(x: Any) -> float:
 
 def _chi_quantile(p: float, n: int) -> float:
     """``sqrt(χ²_p(n − 1)/n)``: the ``p`` quantile of a pure-noise block's sigma / σ."""
-    from scipy.stats import chi2
+    # scipy.stats.chi2.ppf(p, k) is 2·gammaincinv(k/2, p); scipy.special avoids importing
+    # scipy.stats (seconds of start-up for every command)
+    from scipy.special import gammaincinv
 
-    return math.sqrt(float(chi2.ppf(p, n - 1)) / n)
+    return math.sqrt(2.0 * float(gammaincinv(0.5 * (n - 1), p)) / n)
 
 
 def _sigma_from_blocks(s: np.ndarray, n: int) -> float:
     """The two-step estimate of the module docstring from block deviations ``s``."""
-    from scipy.stats import norm
+    from scipy.special import ndtr  # scipy.stats.norm.cdf without importing scipy.stats
 
     s0 = float(np.quantile(s, 0.1)) / _chi_quantile(0.1, n)
     keep = s[s <= s0 * (1.0 + 2.0 / math.sqrt(2.0 * n))]
     if len(keep) == 0:
         return s0
-    return float(np.median(keep)) / _chi_quantile(0.5 * float(norm.cdf(2.0)), n)
+    return float(np.median(keep)) / _chi_quantile(0.5 * float(ndtr(2.0)), n)
 
 
 def _block_sigmas(x: Any, lo: int, hi: int, *, block: int, max_blocks: int,

@@ -1,24 +1,26 @@
-"""STA/LTA characteristic functions and trigger onsets, through ObsPy, in blocks.
+"""STA/LTA characteristic functions and trigger onsets, compiled, in blocks.
 
-The characteristic functions are ObsPy's C implementations
-(:func:`obspy.signal.trigger.recursive_sta_lta`, :func:`~obspy.signal.trigger.classic_sta_lta`)
-and the on/off logic is :func:`obspy.signal.trigger.trigger_onset`. What this
-module adds is processing long records in blocks with bounded memory:
+The characteristic functions are ObsPy's (:func:`obspy.signal.trigger.recursive_sta_lta`,
+:func:`~obspy.signal.trigger.classic_sta_lta`) and the on/off logic is
+:func:`obspy.signal.trigger.trigger_onset`, reimplemented as numba kernels
+(:mod:`aeproc.detection._stalta_kernels`) that do all three in one pass over each block:
 
-- **classic** STA/LTA depends on the last ``nlta`` samples only, so a block read
-  with ``nlta`` samples of overlap reproduces the whole-record function up to
-  round-off (ObsPy updates running sums; differences are ~1e-12 relative).
-- **recursive** STA/LTA has infinite memory. A block starts with its filters at
-  zero on ``overlap = warmup_lta · nlta`` samples before the block. The LTA's
-  start-up error decays as ``(1 - 1/nlta)^overlap ≤ exp(-warmup_lta)``, the STA's
-  faster, so the relative error of the characteristic function is at most
-  ``exp(-warmup_lta) · LTA_before / LTA_now``: with the default ``warmup_lta=40``
-  that is 4e-18 times the LTA contrast, i.e. round-off unless the LTA dropped by
-  more than 10⁶ within the overlap. Measured (tests, benchmark): ≤ 1e-15 relative.
-- **onsets**: ``trigger_onset`` only links samples within one run of
-  ``cf >= thr_off``. A block's function is therefore cut at its last sample with
-  ``cf < thr_off``; the rest is carried into the next block, and onsets equal the
-  whole-record ones (given the function agrees).
+- the samples are read as stored (float32 stays float32 in memory; each sample is
+  widened to float64 in a register, as ObsPy's float64 copy would hold it), so the
+  functions equal ObsPy's **bit for bit** on the same samples (same operations in the
+  same order; tested on ObsPy's own test records);
+- the filters' state (recursive: STA and LTA; classic: the running sums and the last
+  ``nlta`` samples) is carried from block to block, so **any block length gives exactly
+  the whole-record function** — no warm-up, no overlap (``warmup_lta`` is accepted and
+  unused);
+- the triggers are ObsPy's ``trigger_onset`` applied to the whole function, evaluated
+  sample by sample in the same pass (a trigger opens at the first sample of a run of
+  ``cf ≥ thr_on`` and closes at the last sample of its run of ``cf ≥ thr_off``, or
+  ``max_len`` samples after it opened), with its state carried across blocks: onsets
+  need no copy of the function at all.
+
+``obspy.signal`` is not imported here (it pulls in scipy.signal and matplotlib, seconds
+of start-up); ObsPy remains the reference in the tests.
 
 Like ObsPy, the function is 0 on the first ``nlta`` (recursive) or ``nlta - 1``
 (classic) samples of a record, so no trigger can happen there.
@@ -30,10 +32,8 @@ switches on (``cf ≥ thr_on``) to the sample at which it switches off (``cf < t
 a strong burst no longer inflates the LTA for the next few LTA lengths, and the trigger
 ends when the STA has decayed back to the noise's level, tail included. A trigger that
 lasts :data:`FREEZE_LIMIT_LTA` LTA lengths releases the LTA (a lasting change of the
-noise level must not freeze it for ever). The recursion runs sample by sample (numba)
-with its state carried from block to block, so blocks give exactly the whole-record
-function, without warm-up. Its on/off samples are those of ``trigger_onset`` applied
-to that function.
+noise level must not freeze it for ever). Its on/off samples are those of
+``trigger_onset`` applied to that function.
 """
 
 from __future__ import annotations
@@ -44,6 +44,7 @@ from typing import Any, Literal
 
 import numpy as np
 
+from aeproc.core._pages import release
 from aeproc.core.errors import AeprocError
 from aeproc.detection.blocks import (
     DEFAULT_CHUNK_SAMPLES,
@@ -58,38 +59,136 @@ StaLtaMethod = Literal["recursive", "classic", "frozen"]
 _METHODS = ("recursive", "classic")
 #: A frozen LTA is released after a trigger of this many LTA lengths.
 FREEZE_LIMIT_LTA = 10.0
-_KERNEL: Any = None
+_NO_MAX_LEN = 1 << 62  # "no maximum trigger length" in the kernels' int64 arithmetic
+#: dtypes the kernels read directly (anything else is converted block by block)
+_DIRECT = {np.dtype(t) for t in (np.float32, np.float64, np.int8, np.int16, np.int32,
+                                 np.int64, np.uint8, np.uint16, np.uint32)}  # fmt: skip
 
 
-def _frozen_kernel() -> Any:
-    """The numba recursion of the frozen-LTA function (compiled once, on first use)."""
-    global _KERNEL
-    if _KERNEL is None:
-        from numba import njit
+def check_stalta(nsta: Any, nlta: Any, method: str) -> tuple[int, int]:
+    """Validate STA/LTA window lengths (samples) and method; return ``(nsta, nlta)``."""
+    if method not in _METHODS:
+        allowed = ", ".join(_METHODS)
+        raise AeprocError(f"Unknown STA/LTA method {method!r}, must be one of: {allowed}")
+    out = []
+    for nm, v in (("nsta", nsta), ("nlta", nlta)):
+        if isinstance(v, bool) or not float(v).is_integer() or v < 1:
+            raise AeprocError(f"{nm} must be an integer ≥ 1 sample, got {v!r}")
+        out.append(int(v))
+    if out[0] >= out[1]:
+        raise AeprocError(f"nsta must be < nlta, got nsta={out[0]} ≥ nlta={out[1]} samples")
+    return out[0], out[1]
 
-        @njit(cache=True, nogil=True)
-        def kernel(x, cf, state, nlta, thr_on, thr_off, limit):  # pragma: no cover (numba)
-            # state: sta, lta, global index of x[0], triggered (0/1), samples triggered
-            csta, clta = state[5], state[6]
-            sta, lta, i0, trig, held = state[0], state[1], state[2], state[3], state[4]
-            for k in range(x.shape[0]):
-                sq = x[k] * x[k]
-                sta = csta * sq + (1.0 - csta) * sta
-                if trig == 0.0 or held >= limit:
-                    lta = clta * sq + (1.0 - clta) * lta
-                c = sta / lta if i0 + k >= nlta else 0.0
-                cf[k] = c
-                if trig == 0.0:
-                    if c >= thr_on:
-                        trig, held = 1.0, 0.0
-                elif c < thr_off:
-                    trig = 0.0
-                else:
-                    held += 1.0
-            state[0], state[1], state[2], state[3], state[4] = sta, lta, i0 + x.shape[0], trig, held
 
-        _KERNEL = kernel
-    return _KERNEL
+def _read(x: Any, lo: int, hi: int, name: str) -> np.ndarray:
+    """``x[lo:hi]`` as the kernels read it: no copy for the usual dtypes.
+
+    Like :func:`~aeproc.detection.blocks.read_block` (pages of a memory map released,
+    masked gaps refused) except the finiteness check, which the kernels do in their pass.
+    """
+    release(x)
+    block = x[lo:hi]
+    if isinstance(block, np.ma.MaskedArray):
+        block = read_block(x, lo, hi, name=name)
+    block = np.asarray(block)
+    if block.dtype not in _DIRECT:  # byte-swapped, float16, bool, ...: converted
+        block = block.astype(np.float64)
+    return block
+
+
+class _Pass:
+    """One pass of a compiled STA/LTA kernel over a record, block by block."""
+
+    def __init__(self, method: str, nsta: int, nlta: int, levels: tuple[float, float],
+                 max_len: int | None, n: int, name: str) -> None:
+        from aeproc.detection import _stalta_kernels as k
+
+        self.k, self.method, self.nsta, self.nlta = k, method, nsta, nlta
+        self.n, self.name = n, name
+        self.thr_on, self.thr_off = levels
+        self.max_len = _NO_MAX_LEN if max_len is None else int(max_len)
+        self.st = k.new_state(1e-300 if method == "frozen" else 0.0)
+        self.prev = np.zeros(nlta if method == "classic" else 1)
+        self.limit = float(math.ceil(FREEZE_LIMIT_LTA * nlta))
+
+    def run(self, block: np.ndarray, lo: int, *, store: bool) -> tuple[np.ndarray, np.ndarray]:
+        """Return the block's function (empty unless ``store``) and the triggers it closed."""
+        saved = (self.st.copy(), self.prev.copy())
+        cf, picks = self._kernel(block, self.st, self.prev, store=store)
+        self._check(block, lo, saved, cf)
+        return cf, picks
+
+    def _kernel(self, block: np.ndarray, st: np.ndarray, prev: np.ndarray, *,
+                store: bool) -> tuple[np.ndarray, np.ndarray]:
+        k = self.k
+        cf = np.empty(len(block) if store else 0)
+        picks = np.empty((len(block) // 2 + 2, 2), dtype=np.int64)
+        args = (self.nsta, self.nlta, self.thr_on, self.thr_off, self.max_len)
+        if self.method == "recursive":
+            k.recursive(block, cf, st, picks, *args)
+        elif self.method == "classic":
+            k.classic(block, cf, st, picks, prev, *args)
+        else:
+            k.frozen(block, cf, st, picks, *args, self.limit)
+        return cf, picks[: int(st[k.S_NPICK])]
+
+    def _check(self, block: np.ndarray, lo: int, saved: tuple[np.ndarray, np.ndarray],
+               cf: np.ndarray) -> None:
+        """Raise for non-finite samples, zero variance or an LTA of zero (the rare paths)."""
+        k, st, name, n = self.k, self.st, self.name, self.n
+        suspect = not all(math.isfinite(st[j]) for j in (k.S_ACC, k.S_STA, k.S_LTA))
+        if suspect or (lo == 0 and len(block) and not math.isfinite(block[0])):
+            bad = ~np.isfinite(block)
+            if bad.any():
+                i = int(np.flatnonzero(bad)[0])
+                raise AeprocError(f"{name} holds a non-finite sample at index {lo + i}: "
+                                  f"{block[i]!r}; samples must be finite (remove or mask them)")
+        hi = int(st[k.S_I])
+        if hi == n and n and st[k.S_SAME]:
+            raise AeprocError(f"{name} has zero variance (all {n} samples equal "
+                              f"{float(st[k.S_X0])!r}); STA/LTA is undefined — use the "
+                              "threshold detector")
+        if suspect:  # a NaN or inf function: find where (the block again, from its start)
+            if not len(cf):
+                cf, _ = self._kernel(block, saved[0].copy(), saved[1].copy(), store=True)
+            start = max(self.nlta - 1 - lo, 0)
+            bad = ~np.isfinite(cf[start:])
+            if bad.any():
+                raise AeprocError(
+                    f"STA/LTA of {name} is undefined from sample "
+                    f"{lo + start + int(np.flatnonzero(bad)[0])}: the LTA is zero there "
+                    "(flat, zero-variance samples); remove the flat part or use the threshold "
+                    "detector")
+        if self.method == "frozen" and hi >= self.nlta and st[k.S_LTA] <= 2e-300:
+            raise AeprocError(f"STA/LTA of {name} is undefined: the LTA is zero (flat, "
+                              "zero-variance samples); use the threshold detector")
+
+    def open_trigger(self) -> np.ndarray:
+        """The trigger still on at the end of the record, closed at its last sample."""
+        k, st = self.k, self.st
+        if st[k.S_TRIG]:
+            return np.array([[int(st[k.S_ON]), self.n - 1]], dtype=np.int64)
+        return np.empty((0, 2), dtype=np.int64)
+
+
+def _blocks(x: Any, method: str, *, nsta: int, nlta: int, levels: tuple[float, float],
+            max_len: int | None, chunk_samples: int | None, progress: bool, name: str,
+            store: bool) -> Iterator[tuple[int, np.ndarray, np.ndarray]]:
+    """Yield ``(start, cf, picks)`` per block of one kernel pass, then the open trigger."""
+    n = source_length(x, name=name)
+    run = _Pass(method, nsta, nlta, levels, max_len, n, name)
+    bar = progress_bar(n, progress=progress, desc=f"{method} STA/LTA {name}")
+    try:
+        for _, lo, hi in chunk_bounds(n, chunk_samples=chunk_samples):
+            cf, picks = run.run(_read(x, lo, hi, name), lo, store=store)
+            bar.update(hi - lo)
+            yield lo, cf, picks
+        yield n, np.empty(0), run.open_trigger()
+    finally:
+        bar.close()
+
+
+_NO_LEVELS = (math.inf, math.inf)  # a function only: no trigger ever opens
 
 
 def iter_frozen_characteristic(
@@ -110,59 +209,12 @@ def iter_frozen_characteristic(
     True
     """
     nsta, nlta = check_stalta(nsta, nlta, "recursive")
-    thr_on, thr_off = check_on_off(*levels)
-    kernel = _frozen_kernel()
-    n = source_length(x, name=name)
-    # sta, lta, index, triggered, held, c_sta, c_lta (ObsPy's start: sta = lta = 0)
-    state = np.array([0.0, 1e-300, 0.0, 0.0, 0.0, 1.0 / nsta, 1.0 / nlta])
-    limit = float(math.ceil(FREEZE_LIMIT_LTA * nlta))
-    bar = progress_bar(n, progress=progress, desc=f"frozen STA/LTA {name}")
-    lo_val, hi_val = np.inf, -np.inf
-    try:
-        for _, lo, hi in chunk_bounds(n, chunk_samples=chunk_samples):
-            block = np.ascontiguousarray(read_block(x, lo, hi, name=name), dtype=np.float64)
-            if len(block):
-                lo_val, hi_val = min(lo_val, float(block.min())), max(hi_val, float(block.max()))
-                if hi == n and lo_val == hi_val:
-                    raise AeprocError(
-                        f"{name} has zero variance (all {n} samples equal {lo_val!r}); "
-                        "STA/LTA is undefined — use the threshold detector")
-            cf = np.empty(len(block))
-            kernel(block, cf, state, nlta, thr_on, thr_off, limit)
-            if hi >= nlta and state[1] <= 1e-300 * 2:
-                raise AeprocError(f"STA/LTA of {name} is undefined: the LTA is zero (flat, "
-                                  "zero-variance samples); use the threshold detector")
-            bar.update(hi - lo)
+    levels = check_on_off(*levels)
+    for lo, cf, _ in _blocks(x, "frozen", nsta=nsta, nlta=nlta, levels=levels, max_len=None,
+                             chunk_samples=chunk_samples, progress=progress, name=name,
+                             store=True):  # fmt: skip
+        if len(cf):
             yield lo, cf
-    finally:
-        bar.close()
-
-
-
-def check_stalta(nsta: Any, nlta: Any, method: str) -> tuple[int, int]:
-    """Validate STA/LTA window lengths (samples) and method; return ``(nsta, nlta)``."""
-    if method not in _METHODS:
-        allowed = ", ".join(_METHODS)
-        raise AeprocError(f"Unknown STA/LTA method {method!r}, must be one of: {allowed}")
-    out = []
-    for nm, v in (("nsta", nsta), ("nlta", nlta)):
-        if isinstance(v, bool) or not float(v).is_integer() or v < 1:
-            raise AeprocError(f"{nm} must be an integer ≥ 1 sample, got {v!r}")
-        out.append(int(v))
-    if out[0] >= out[1]:
-        raise AeprocError(f"nsta must be < nlta, got nsta={out[0]} ≥ nlta={out[1]} samples")
-    return out[0], out[1]
-
-
-def _cf(block: np.ndarray, nsta: int, nlta: int, method: str) -> np.ndarray:
-    from obspy.signal.trigger import classic_sta_lta, recursive_sta_lta
-
-    a = np.ascontiguousarray(block, dtype=np.float64)
-    if method == "recursive":
-        return recursive_sta_lta(a, nsta, nlta)
-    if len(a) < nlta:
-        return np.zeros(len(a))  # ObsPy raises; a record shorter than the LTA never triggers
-    return classic_sta_lta(a, nsta, nlta)
 
 
 def iter_characteristic(
@@ -185,33 +237,11 @@ def iter_characteristic(
     nsta, nlta = check_stalta(nsta, nlta, method)
     if not (math.isfinite(warmup_lta) and warmup_lta >= 0):
         raise AeprocError(f"warmup_lta must be finite and ≥ 0, got {warmup_lta!r}")
-    n = source_length(x, name=name)
-    overlap = nlta if method == "classic" else max(nlta, math.ceil(warmup_lta * nlta))
-    bar = progress_bar(n, progress=progress, desc=f"{method} STA/LTA {name}")
-    lo_val, hi_val = np.inf, -np.inf
-    try:
-        for lo_read, lo, hi in chunk_bounds(n, chunk_samples=chunk_samples, overlap=overlap):
-            block = read_block(x, lo_read, hi, name=name)
-            if len(block):
-                lo_val, hi_val = min(lo_val, float(block.min())), max(hi_val, float(block.max()))
-                if hi == n and lo_val == hi_val:
-                    raise AeprocError(
-                        f"{name} has zero variance (all {n} samples equal {lo_val!r}); "
-                        "STA/LTA is undefined — use the threshold detector"
-                    )
-            cf = _cf(block, nsta, nlta, method)[lo - lo_read :]
-            bad = ~np.isfinite(cf)
-            if bad.any():
-                i = lo + int(np.flatnonzero(bad)[0])
-                raise AeprocError(
-                    f"STA/LTA of {name} is undefined from sample {i}: the LTA is zero there "
-                    "(flat, zero-variance samples); remove the flat part or use the threshold "
-                    "detector"
-                )
-            bar.update(hi - lo)
+    for lo, cf, _ in _blocks(x, method, nsta=nsta, nlta=nlta, levels=_NO_LEVELS,
+                             max_len=None, chunk_samples=chunk_samples, progress=progress,
+                             name=name, store=True):  # fmt: skip
+        if len(cf):
             yield lo, cf
-    finally:
-        bar.close()
 
 
 def characteristic(
@@ -230,16 +260,17 @@ def characteristic(
     Parameters
     ----------
     x : array-like, 1-D
-        Samples (any sliceable source; read in blocks). Must be finite.
+        Samples (any sliceable source; read in blocks, float32 read as float32). Must be
+        finite.
     nsta, nlta : int
         Short- and long-term window lengths in samples, ``1 ≤ nsta < nlta``.
     method : {"recursive", "classic"}
-        ObsPy's ``recursive_sta_lta`` or ``classic_sta_lta``.
+        ObsPy's ``recursive_sta_lta`` or ``classic_sta_lta`` (bit for bit).
     chunk_samples : int or None
-        Block length in samples; ``None`` is one block — exactly ObsPy's result.
+        Block length in samples; ``None`` is one block. The result does not depend on it.
     warmup_lta : float
-        Recursive method: overlap before each block, in LTA lengths (fidelity
-        knob; relative error ≤ ``exp(-warmup_lta)`` × LTA contrast, see module).
+        Unused (the filters' state is carried from block to block); kept for the
+        settings that still name it. Must be finite and ≥ 0.
     progress : bool
         tqdm progress bar.
     name : str
@@ -249,66 +280,17 @@ def characteristic(
     --------
     >>> x = np.random.default_rng(0).normal(size=5000)
     >>> from obspy.signal.trigger import recursive_sta_lta
-    >>> bool(np.allclose(characteristic(x, nsta=10, nlta=100, chunk_samples=1000),
-    ...                  recursive_sta_lta(x, 10, 100), rtol=1e-13, atol=0))
+    >>> bool(np.array_equal(characteristic(x, nsta=10, nlta=100, chunk_samples=1000),
+    ...                     recursive_sta_lta(x, 10, 100)))
     True
     """
     n = source_length(x, name=name)
-    if chunk_samples is None or chunk_samples >= n:  # one block: ObsPy's array itself
-        return next(
-            iter_characteristic(x, nsta=nsta, nlta=nlta, method=method, chunk_samples=None,
-                                warmup_lta=warmup_lta, progress=progress, name=name),
-            (0, np.empty(0)),
-        )[1]  # fmt: skip
     out = np.empty(n, dtype=np.float64)
-    for lo, cf in iter_characteristic(
-        x,
-        nsta=nsta,
-        nlta=nlta,
-        method=method,
-        chunk_samples=chunk_samples,
-        warmup_lta=warmup_lta,
-        progress=progress,
-        name=name,
-    ):
+    for lo, cf in iter_characteristic(x, nsta=nsta, nlta=nlta, method=method,
+                                      chunk_samples=chunk_samples, warmup_lta=warmup_lta,
+                                      progress=progress, name=name):  # fmt: skip
         out[lo : lo + len(cf)] = cf
     return out
-
-
-class _OnsetStream:
-    """Apply ObsPy's ``trigger_onset`` to a characteristic function arriving in blocks."""
-
-    def __init__(self, thr_on: float, thr_off: float, max_len: int | None) -> None:
-        self.thr_on, self.thr_off = thr_on, thr_off
-        self.max_len = 9e99 if max_len is None else max_len
-        self.buf_start = 0
-        self.buf: list[np.ndarray] = []
-        self.picks: list[np.ndarray] = []
-
-    def _run(self, cf: np.ndarray, offset: int) -> None:
-        from obspy.signal.trigger import trigger_onset
-
-        p = trigger_onset(cf, self.thr_on, self.thr_off, max_len=self.max_len)
-        if len(p):
-            self.picks.append(np.asarray(p, dtype=np.int64) + offset)
-
-    def feed(self, cf: np.ndarray) -> None:
-        buf = np.concatenate([*self.buf, cf]) if self.buf else cf
-        below = np.flatnonzero(buf < self.thr_off)
-        if len(below) == 0:
-            self.buf = [buf]
-            return
-        cut = int(below[-1]) + 1  # buf[:cut] ends below thr_off: no trigger crosses the cut
-        self._run(buf[:cut], self.buf_start)
-        self.buf = [buf[cut:]] if cut < len(buf) else []
-        self.buf_start += cut
-
-    def finish(self) -> tuple[np.ndarray, np.ndarray]:
-        if self.buf:
-            self._run(np.concatenate(self.buf), self.buf_start)
-            self.buf = []
-        p = np.concatenate(self.picks) if self.picks else np.empty((0, 2), dtype=np.int64)
-        return p[:, 0].copy(), p[:, 1].copy()
 
 
 def onsets(
@@ -324,10 +306,11 @@ def onsets(
     progress: bool = False,
     name: str = "x",
 ) -> tuple[np.ndarray, np.ndarray]:
-    """STA/LTA trigger on and off samples of a record, in bounded memory.
+    """STA/LTA trigger on and off samples of a record, in one pass and bounded memory.
 
-    Equivalent to ``trigger_onset(characteristic(x, ...), *levels, max_len=max_len)``
-    without holding the whole function.
+    Equal to ``trigger_onset(characteristic(x, ...), *levels, max_len=max_len)`` (ObsPy's
+    ``trigger_onset``), without ever holding the function: the kernels apply the trigger
+    logic sample by sample as they compute it.
 
     Parameters
     ----------
@@ -335,8 +318,7 @@ def onsets(
         As for :func:`characteristic`.
     method : {"recursive", "classic", "frozen"}
         As for :func:`characteristic`, or ``"frozen"``: the recursive function with the
-        LTA frozen during triggers (:func:`iter_frozen_characteristic`; exact in blocks,
-        ``warmup_lta`` unused).
+        LTA frozen during triggers (:func:`iter_frozen_characteristic`).
     levels : (thr_on, thr_off)
         Trigger levels: the function switches a trigger on at ``cf >= thr_on`` and off
         after the last sample with ``cf >= thr_off`` (``0 < thr_off ≤ thr_on``).
@@ -356,27 +338,16 @@ def onsets(
     >>> on.tolist()
     [12000]
     """
-    thr_on, thr_off = check_on_off(*levels)
+    levels = check_on_off(*levels)
     if max_len is not None and (
         isinstance(max_len, bool) or int(max_len) != max_len or max_len < 1
     ):
         raise AeprocError(f"max_len must be an integer ≥ 1 sample or None, got {max_len!r}")
-    stream = _OnsetStream(thr_on, thr_off, None if max_len is None else int(max_len))
-    if method == "frozen":
-        for _, cf in iter_frozen_characteristic(x, nsta=nsta, nlta=nlta, levels=levels,
-                                                chunk_samples=chunk_samples,
-                                                progress=progress, name=name):
-            stream.feed(cf)
-        return stream.finish()
-    for _, cf in iter_characteristic(
-        x,
-        nsta=nsta,
-        nlta=nlta,
-        method=method,
-        chunk_samples=chunk_samples,
-        warmup_lta=warmup_lta,
-        progress=progress,
-        name=name,
-    ):
-        stream.feed(cf)
-    return stream.finish()
+    nsta, nlta = check_stalta(nsta, nlta, "recursive" if method == "frozen" else method)
+    if not (math.isfinite(warmup_lta) and warmup_lta >= 0):
+        raise AeprocError(f"warmup_lta must be finite and ≥ 0, got {warmup_lta!r}")
+    picks = [p for _, _, p in _blocks(x, method, nsta=nsta, nlta=nlta, levels=levels,
+                                      max_len=max_len, chunk_samples=chunk_samples,
+                                      progress=progress, name=name, store=False) if len(p)]
+    p = np.concatenate(picks) if picks else np.empty((0, 2), dtype=np.int64)
+    return p[:, 0].copy(), p[:, 1].copy()

@@ -21,6 +21,7 @@ that names the table, the key, the value and what is allowed is the point.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import types
 import typing
@@ -145,9 +146,14 @@ def _plain(v: Any) -> Any:
     return v
 
 
+#: ``typing.get_type_hints`` per class, cached: it re-evaluates every string annotation on
+#: each call, and building the command-line parser asks ~15 000 times (4-8 s uncached).
+_hints = functools.cache(typing.get_type_hints)
+
+
 def _settings_type(cls: type, name: str) -> type[Settings] | None:
     """The Settings class of field ``name`` of ``cls``, or None for a value field."""
-    hints = typing.get_type_hints(cls)
+    hints = _hints(cls)
     t = hints.get(name)
     if isinstance(t, type) and issubclass(t, Settings):
         return t

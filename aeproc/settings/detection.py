@@ -238,8 +238,8 @@ class StaLta(Settings):
     max_len_s : float or None
         Longest trigger (s).
     warmup_lta : float
-        Recursive STA/LTA block warm-up in LTA lengths (fidelity knob; ObsPy's function,
-        ``freeze_lta=False`` or the classic method).
+        Unused: the compiled STA/LTA carries its state across blocks, so blocks equal the
+        whole record exactly; kept so that older settings files still load.
     freeze_lta : bool
         Recursive method: hold the LTA still from trigger-on to trigger-off (default), so
         that a strong burst does not raise the LTA and hide the next one; the function is
@@ -261,7 +261,7 @@ class StaLta(Settings):
         "thr_on": "STA/LTA trigger-on level (default 4)",
         "thr_off": "STA/LTA trigger-off level (≤ thr_on; default 1.5)",
         "max_len_s": "longest STA/LTA trigger, s",
-        "warmup_lta": "recursive STA/LTA block warm-up, in LTA lengths",
+        "warmup_lta": "unused since the STA/LTA state is carried across blocks (kept for old settings files)",
         "freeze_lta": "hold the recursive LTA still during a trigger (true/false)",
     }
 

@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import importlib.util
+import math
 from pathlib import Path
 
 import numpy as np
@@ -181,3 +182,13 @@ def test_noise_window_shorter_than_eight_blocks_is_refused(rng):
     tr = Trace(rng.normal(0, 1e-4, 100_000).astype(np.float32), header={"sampling_rate": FS})
     with pytest.raises(AeprocError, match="at least 8 blocks"):
         detect(tr, noise_window_s=1e-3)
+
+
+@pytest.mark.parametrize(("p", "n"), [(0.1, 2), (0.4772, 4096), (0.9, 65536)])
+def test_chi_quantile_equals_scipy_stats(p, n):
+    """The block-sigma quantile without scipy.stats equals scipy.stats' own, to the bit."""
+    from scipy.stats import chi2
+
+    from aeproc.detection.noise import _chi_quantile
+
+    assert _chi_quantile(p, n) == math.sqrt(float(chi2.ppf(p, n - 1)) / n)

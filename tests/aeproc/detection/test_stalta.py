@@ -48,37 +48,28 @@ def test_whole_record_is_obspy_bit_for_bit(manz, method):
 def test_chunked_recursive_within_bound(manz, chunk):
     ref = recursive_sta_lta(manz, 20, 400)
     cf = characteristic(manz, nsta=20, nlta=400, method="recursive", chunk_samples=chunk)
-    # warm-up 40 LTA lengths: start-up error ≤ exp(-40)·contrast ≈ 4e-18 — round-off only
-    np.testing.assert_allclose(cf, ref, rtol=1e-13, atol=0)
+    # the recursion's state is carried from block to block: the whole-record function,
+    # bit for bit (tolerance 0: same operations in the same order as ObsPy's C code)
+    assert np.array_equal(cf, ref)
 
 
 def test_warmup_error_obeys_the_stated_bound(manz):
-    nlta = 400
-    ref = recursive_sta_lta(manz, 20, nlta)
-    x2 = manz.astype(np.float64) ** 2
-    for k in (1.0, 3.0, 6.0):
-        cf = characteristic(manz, nsta=20, nlta=nlta, chunk_samples=10_000, warmup_lta=k)
-        err = np.max(np.abs(cf[nlta:] / ref[nlta:] - 1))
-        # bound: exp(-k) × (LTA contrast): mean power over the whole record / the lowest
-        # LTA-window power anywhere (a generous stand-in for LTA_before / LTA_now)
-        win = np.convolve(x2, np.ones(nlta) / nlta, mode="valid")
-        contrast = win.max() / win.min()
-        assert 1e-16 < err <= np.exp(-k) * contrast
-    # and it really decays with the warm-up
-    errs = [
-        np.max(np.abs(characteristic(manz, nsta=20, nlta=nlta, chunk_samples=10_000,
-                                     warmup_lta=k)[nlta:] / ref[nlta:] - 1))
-        for k in (1.0, 4.0)
-    ]  # fmt: skip
-    assert errs[1] < errs[0] * np.exp(-2)
+    # the bound is now 0: blocks carry the filters' state, so warm-up no longer matters
+    # (warmup_lta is accepted and unused); tiny blocks, a block of 1, every warm-up
+    ref = recursive_sta_lta(manz[:20_000], 20, 400)
+    for k, chunk in ((0.0, 10_000), (1.0, 401), (40.0, 1)):
+        cf = characteristic(manz[:20_000], nsta=20, nlta=400, chunk_samples=chunk,
+                            warmup_lta=k)  # fmt: skip
+        assert np.array_equal(cf, ref)
 
 
 @pytest.mark.parametrize("chunk", [500, 4096])
 def test_chunked_classic_within_round_off(uh1, chunk):
     ref = classic_sta_lta(uh1.data, 5, 100)
     cf = characteristic(uh1.data, nsta=5, nlta=100, method="classic", chunk_samples=chunk)
-    # running sums in ObsPy's C code accumulate round-off along the record: 1e-9 relative
-    np.testing.assert_allclose(cf, ref, rtol=1e-9, atol=1e-12)
+    # the running sums and the last nlta samples are carried across blocks: ObsPy's
+    # function bit for bit (tolerance 0), where block restarts used to drift by ~1e-9
+    assert np.array_equal(cf, ref)
 
 
 @pytest.mark.parametrize("method", ["recursive", "classic"])
