@@ -377,6 +377,37 @@ def _run_paper(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_campaign(sub: argparse._SubParsersAction) -> None:
+    p = _add_parser(
+        sub, "campaign", help="process every experiment of a campaign on Dask (resumable)",
+        description="Run one task per experiment of CAMPAIGN (a campaign.toml: experiment "
+        "files or globs, shared [processing], per-experiment overrides; docs/campaigns.md) on "
+        "an embedded local Dask cluster or an existing one, into OUT: experiments/<name>/, "
+        "the campaign catalog catalog/experiment=<name>/part-0.parquet, summary.csv/.parquet "
+        "and campaign.html. Experiments done for the same inputs and settings are skipped.",
+        example="aeproc campaign campaign.toml -o campaign-out --workers 2\n"
+                "  aeproc campaign campaign.toml -o campaign-out --scheduler tcp://head:8786")
+    p.add_argument("campaign", metavar="CAMPAIGN", help="campaign .toml")
+    p.add_argument("-o", "--out", required=True, metavar="OUT", help="output folder")
+    p.add_argument("--scheduler", metavar="ADDRESS", default=None,
+                   help="address of a running Dask scheduler, or 'config' (Dask's own "
+                   "configuration); default: an embedded local cluster")
+    p.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="worker processes of the embedded cluster (default: the cores)")
+    p.add_argument("--progress", action="store_true", default=None,
+                   help="show the progress bar even when stderr is not a terminal")
+    p.set_defaults(func=_run_campaign)
+
+
+def _run_campaign(args: argparse.Namespace) -> int:
+    from aeproc.campaign.engine import run_campaign
+
+    result = run_campaign(args.campaign, args.out, scheduler=args.scheduler,
+                          workers=args.workers, progress=args.progress)
+    print(result.text())
+    return 1 if result.failed else 0
+
+
 _COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
     _cmd_info,
     _cmd_synth,
@@ -385,6 +416,7 @@ _COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
     _cmd_report,
     _cmd_stack,
     _cmd_paper,
+    _cmd_campaign,
 ]
 
 

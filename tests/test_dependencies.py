@@ -81,3 +81,17 @@ def test_test_imports_are_declared_and_test_only_packages_stay_out_of_runtime():
     assert not missing, f"imported by tests, declared neither at runtime nor in 'test': {missing}"
     assert "powerlaw" in test  # only tests/aeproc/analysis/test_stats.py compares against it
     assert "powerlaw" not in runtime
+
+
+def test_campaign_engine_is_a_runtime_dependency_imported_lazily():
+    # aeproc.campaign runs on dask.distributed (issue 17): both are runtime dependencies,
+    # and, being heavy, imported only inside the functions that use them (import aeproc
+    # stays cheap, docs/conventions.md#lazy-imports)
+    runtime = _names(_project()["dependencies"])
+    assert {"dask", "distributed"} <= runtime
+    for f in sorted((ROOT / "aeproc").rglob("*.py")):
+        for node in ast.parse(f.read_text(encoding="utf-8")).body:  # module level only
+            if isinstance(node, ast.Import | ast.ImportFrom):
+                mods = ([a.name for a in node.names] if isinstance(node, ast.Import)
+                        else [node.module or ""])
+                assert not any(m.split(".")[0] in ("dask", "distributed") for m in mods), f

@@ -1,0 +1,172 @@
+"""One campaign task: one experiment processed into its folder, keyed by its inputs.
+
+The key of a task (:func:`task_key`) is the SHA-256 of: the experiment file's content
+(SHA-256), each recording's size and modification time (``st_mtime_ns``), the effective
+settings (:meth:`aeproc.settings.Processing.to_dict`), the seed, whether a report is
+written, and the aeproc version. Recordings are keyed by size and time, not by content,
+because a campaign's recordings are terabytes: hashing them all on every re-run would cost
+as much I/O as processing them, while a changed recording changes its size or time
+(as ``make`` and ``rsync`` assume). The experiment file is small, so its content counts:
+touching it without a change redoes nothing. The full SHA-256 of every input is still
+recorded in each experiment's provenance by :func:`aeproc.pipeline.process`.
+
+:func:`run_task` (what a Dask worker runs) writes, into ``OUT/experiments/<name>/``, each
+file atomically: ``catalog_lf.parquet``, ``catalog_hf.parquet``, ``stacks.h5``,
+``settings.toml``, ``report.html``, ``summary.json``; and the experiment's partition of
+the campaign catalog ``OUT/catalog/experiment=<name>/part-0.parquet``; and LAST, atomically,
+``manifest.json`` holding the key and the files. An experiment is done when its manifest
+holds the current key and every file it lists exists (:func:`is_done`); a task starts by
+removing its old manifest and partition, so a killed task is never mistaken for done.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from aeproc.core._util import atomic_path, sha256_file
+from aeproc.core._version import __version__
+
+__all__ = ["MANIFEST", "TaskSpec", "is_done", "partition_path", "run_task", "task_key"]
+
+MANIFEST = "manifest.json"
+SUMMARY = "summary.json"
+
+
+@dataclass(frozen=True)
+class TaskSpec:
+    """What a worker needs for one experiment (plain data: it travels to the worker).
+
+    Attributes
+    ----------
+    name : str
+    toml : str
+        The experiment file.
+    processing : dict
+        The effective settings as TOML tables (``Processing.to_dict()``).
+    seed : int
+    out_dir : str
+        The campaign's output folder ``OUT``.
+    report : bool
+        Write the experiment's HTML report.
+    key : str
+        :func:`task_key` of the inputs and settings.
+    fields : dict
+        The experiment's fields (for its summary row).
+    """
+
+    name: str
+    toml: str
+    processing: dict[str, Any]
+    seed: int
+    out_dir: str
+    report: bool
+    key: str
+    fields: dict[str, Any]
+
+    @property
+    def folder(self) -> Path:
+        """``OUT/experiments/<name>``."""
+        return Path(self.out_dir) / "experiments" / self.name
+
+
+def task_key(inputs: list[Path], processing: dict[str, Any], *, seed: int,
+             report: bool) -> str:
+    """The hex SHA-256 keying a task's outputs (see the module docstring).
+
+    ``inputs[0]`` is the experiment file (hashed by content), the rest its recordings
+    (by size and ``st_mtime_ns``).
+    """
+    toml, *recordings = inputs
+    doc = {
+        "experiment_sha256": sha256_file(toml),
+        "recordings": [[str(p), p.stat().st_size, p.stat().st_mtime_ns] for p in recordings],
+        "processing": processing,
+        "seed": seed,
+        "report": report,
+        "aeproc_version": __version__,
+    }
+    text = json.dumps(doc, sort_keys=True, separators=(",", ":"), default=str)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def partition_path(out_dir: str | Path, name: str) -> Path:
+    """``OUT/catalog/experiment=<name>/part-0.parquet``."""
+    return Path(out_dir) / "catalog" / f"experiment={name}" / "part-0.parquet"
+
+
+def is_done(spec: TaskSpec) -> bool:
+    """Whether the experiment's manifest holds ``spec.key`` and all its files exist."""
+    try:
+        man = json.loads((spec.folder / MANIFEST).read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return False
+    files = man.get("files", [])
+    return man.get("key") == spec.key and all((Path(spec.out_dir) / f).is_file() for f in files)
+
+
+def read_summary(spec: TaskSpec) -> dict[str, Any]:
+    """The summary row a done task wrote."""
+    return json.loads((spec.folder / SUMMARY).read_text(encoding="utf-8"))
+
+
+def run_task(spec: TaskSpec) -> dict[str, Any]:
+    """Process one experiment into its folder (what a worker runs); never raises.
+
+    Returns
+    -------
+    dict
+        ``name``, ``status`` (``"ran"`` or ``"failed"``) and ``reason`` (the one-line
+        error of a failed experiment, else ``""``).
+    """
+    try:
+        _run(spec)
+    except Exception as exc:  # one experiment's failure is its own, reported, not raised
+        line = (str(exc).strip().splitlines() or [""])[0]
+        return {"name": spec.name, "status": "failed", "reason": f"{type(exc).__name__}: {line}"}
+    return {"name": spec.name, "status": "ran", "reason": ""}
+
+
+def _run(spec: TaskSpec) -> None:
+    from aeproc.campaign.summary import summary_row, write_partition
+    from aeproc.detection import catalog
+    from aeproc.pipeline import process
+    from aeproc.settings import Processing
+
+    folder, out = spec.folder, Path(spec.out_dir)
+    for stale in (folder / MANIFEST, partition_path(out, spec.name)):
+        with contextlib.suppress(FileNotFoundError):
+            stale.unlink()
+    cfg = Processing.from_dict(spec.processing, where=f"{spec.name}: [processing]")
+    res = process(spec.toml, settings=cfg, rng=spec.seed,
+                  command_line=["aeproc campaign", spec.toml])
+    written: list[Path] = []
+    for role, cat in sorted(res.catalogs.items()):
+        written.append(catalog.save(cat, folder / f"catalog_{role}.parquet"))
+    if res.stacks:
+        from aeproc.analysis.stacking import save_stacks
+
+        written.append(save_stacks(res.stacks, folder / "stacks.h5"))
+    with atomic_path(folder / "settings.toml") as tmp:
+        tmp.write_text(res.settings_toml(), encoding="utf-8")
+    written.append(folder / "settings.toml")
+    if spec.report:
+        from aeproc.reporting.report import report
+
+        written.append(report(res, folder / "report.html"))
+    row = summary_row(res, spec.fields)
+    with atomic_path(folder / SUMMARY) as tmp:
+        tmp.write_text(json.dumps(row, indent=1, allow_nan=True), encoding="utf-8")
+    written.append(folder / SUMMARY)
+    part = write_partition(res.catalogs, partition_path(out, spec.name), key=spec.key)
+    if part is not None:
+        written.append(part)
+    man = {"key": spec.key, "name": spec.name, "experiment": spec.toml,
+           "files": [p.relative_to(out).as_posix() for p in written],
+           "aeproc_version": __version__}
+    with atomic_path(folder / MANIFEST) as tmp:  # last: marks the experiment done
+        tmp.write_text(json.dumps(man, indent=1), encoding="utf-8")
