@@ -408,6 +408,37 @@ def _run_campaign(args: argparse.Namespace) -> int:
     return 1 if result.failed else 0
 
 
+def _cmd_ensemble(sub: argparse._SubParsersAction) -> None:
+    p = _add_parser(
+        sub, "ensemble", help="run an ensemble of fiber-bundle or scene runs on Dask (resumable)",
+        description="Run one task per (parameter point, seed) of ENSEMBLE (a TOML file with an "
+        "[ensemble] table: kind fbm or scene, base parameters, a grid, seeds; docs/campaigns.md) "
+        "on an embedded local Dask cluster or an existing one, into OUT: runs/<key>.npz and one "
+        "CSV per aggregate table (fbm: stress, energy, energy_pdf; scene: completeness, "
+        "detection). Saved runs are skipped.",
+        example="aeproc ensemble ensemble.toml -o ensemble-out --workers 2\n"
+                "  aeproc ensemble ensemble.toml -o ensemble-out --scheduler tcp://head:8786")
+    p.add_argument("ensemble", metavar="ENSEMBLE", help="ensemble .toml")
+    p.add_argument("-o", "--out", required=True, metavar="OUT", help="output folder")
+    p.add_argument("--scheduler", metavar="ADDRESS", default=None,
+                   help="address of a running Dask scheduler, or 'config' (Dask's own "
+                   "configuration); default: an embedded local cluster")
+    p.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="worker processes of the embedded cluster (default: the cores)")
+    p.add_argument("--progress", action="store_true", default=False,
+                   help="show a progress bar over the runs")
+    p.set_defaults(func=_run_ensemble)
+
+
+def _run_ensemble(args: argparse.Namespace) -> int:
+    from aeproc.campaign.ensemble import run_ensemble
+
+    result = run_ensemble(args.ensemble, args.out, scheduler=args.scheduler,
+                          workers=args.workers, progress=args.progress)
+    print(result.text())
+    return 1 if result.failed else 0
+
+
 _COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
     _cmd_info,
     _cmd_synth,
@@ -417,6 +448,7 @@ _COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
     _cmd_stack,
     _cmd_paper,
     _cmd_campaign,
+    _cmd_ensemble,
 ]
 
 

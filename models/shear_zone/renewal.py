@@ -37,9 +37,17 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from scipy import signal, special
+from scipy import special
 
 from models._checks import finite_array, positive
+
+
+def _fftconvolve(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``scipy.signal.fftconvolve``, imported on first use (importing scipy.signal costs
+    1-4 s of start-up, paid by every worker and command that imports this module)."""
+    from scipy.signal import fftconvolve
+
+    return fftconvolve(a, b)
 
 __all__ = ["RenewalPrediction", "renewal", "weibull_moment"]
 
@@ -85,7 +93,7 @@ def _solve_renewal_function(F: np.ndarray) -> np.ndarray:
     for a in range(1, n, _BLOCK):
         b = min(a + _BLOCK, n)
         # History: Σ_{i=0}^{a−2} hbar_i dF_{n−i} for all n in [a, b), by one FFT.
-        hist = signal.fftconvolve(hbar[: a - 1], dF[:b])[a:b] if a >= 2 else np.zeros(b - a)
+        hist = _fftconvolve(hbar[: a - 1], dF[:b])[a:b] if a >= 2 else np.zeros(b - a)
         for nn in range(a, b):
             # In-block part: i from a−1 to nn−2.
             lo = a - 1
@@ -102,7 +110,7 @@ def _stieltjes(kernel, dH: np.ndarray, step: float) -> np.ndarray:
     n = dH.size
     x = np.arange(n + 1) * step
     half = kernel((np.arange(n) + 0.5) * step)
-    conv = signal.fftconvolve(dH, half)[:n] if n else np.zeros(0)
+    conv = _fftconvolve(dH, half)[:n] if n else np.zeros(0)
     return kernel(x) + np.concatenate([[0.0], conv])
 
 
