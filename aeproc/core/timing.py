@@ -56,6 +56,7 @@ __all__ = [
 
 NS_PER_S = 1_000_000_000
 _Rounding = Literal["nearest", "floor", "ceil"]
+_ROUNDINGS = ("nearest", "floor", "ceil")
 
 
 def _rate(fs: Any) -> Fraction:
@@ -83,6 +84,9 @@ def is_whole_ns_period(fs: float) -> bool:
 
 def _div_round(num: Any, den: int, rounding: _Rounding) -> Any:
     """Integer division of (arrays of) Python/NumPy ints with the given rounding."""
+    if rounding not in _ROUNDINGS:  # an unknown word must not silently mean "nearest"
+        raise AeprocError(f"Unknown rounding {rounding!r}, must be one of: "
+                          f"{', '.join(_ROUNDINGS)}")
     q, r = divmod(num, den)
     if rounding == "floor":
         return q
@@ -102,6 +106,11 @@ def _scale(x: Any, num: int, den: int, rounding: _Rounding, what: str) -> Any:
     if a.dtype.kind not in "iu":
         raise AeprocError(f"{what} must be integers, got dtype {a.dtype}")
     a = a.astype(np.int64)
+    if a.size:
+        big = max(abs(int(a.max())), abs(int(a.min())))
+        if (big * num + den - 1) // den >= 2**63:
+            raise AeprocError(f"{what} up to {big} scaled by {num}/{den} overflow int64; the "
+                              f"results must stay below 2**63 (about 292 years in ns)")
     if num < 2**31 and den < 2**31:
         # x = h*den + r, so x*num/den = h*num + r*num/den with r*num < 2**62: no overflow
         h, r = np.divmod(a, den)

@@ -261,7 +261,7 @@ class StaLta(Settings):
         "thr_on": "STA/LTA trigger-on level (default 4)",
         "thr_off": "STA/LTA trigger-off level (≤ thr_on; default 1.5)",
         "max_len_s": "longest STA/LTA trigger, s",
-        "warmup_lta": "unused since the STA/LTA state is carried across blocks (kept for old settings files)",
+        "warmup_lta": "unused: the STA/LTA state is carried across blocks (old files load)",
         "freeze_lta": "hold the recursive LTA still during a trigger (true/false)",
     }
 

@@ -199,7 +199,7 @@ def _nonneg_array(name: str, value, *, strict: bool) -> np.ndarray:
     arr = np.asarray(value, dtype=float)
     bad = ~np.isfinite(arr) | ((arr <= 0) if strict else (arr < 0))
     if np.any(bad):
-        v = arr.ravel()[int(np.flatnonzero(bad.ravel())[0])]
+        v = float(arr.ravel()[int(np.flatnonzero(bad.ravel())[0])])  # not np.float64(...)
         bound = "> 0" if strict else "≥ 0"
         raise ValueError(f"{name} must be finite and {bound}, got {v!r}")
     return arr
