@@ -131,10 +131,11 @@ def run_detect(record: Path, *, eager: bool) -> dict[str, float]:
 
 
 def main(quick: bool = False, minutes: list[float] | None = None,
-         rate: float = BURSTS_PER_S) -> str:
+         rate: float = BURSTS_PER_S, eager: bool = True) -> str:
     """Run the benchmark; return (and print) the markdown table.
 
-    ``minutes``: record lengths (default 5, 20, 60; ``quick``: 1, 2); ``rate``: bursts/s.
+    ``minutes``: record lengths (default 5, 20, 60; ``quick``: 1, 2); ``rate``: bursts/s;
+    ``eager``: also run the eager path at the first length.
     """
     lengths = minutes or ([1.0, 2.0] if quick else [5.0, 20.0, 60.0])
     tmp = Path(tempfile.mkdtemp(prefix="aeproc-bench-stream-"))
@@ -147,14 +148,14 @@ def main(quick: bool = False, minutes: list[float] | None = None,
                             " | | |")
                 continue
             rec = write_record(tmp / f"rec-{m:g}min.h5", m, rate=rate)
-            paths = [False, True] if i == 0 else [False]
-            for eager in paths:
-                r = run_detect(rec, eager=eager)
+            paths = [False, True] if i == 0 and eager else [False]
+            for eager_path in paths:
+                r = run_detect(rec, eager=eager_path)
                 tp = m * 60 * FS_HF / 1e6 / r["wall_s"]
-                if not eager:
+                if not eager_path:
                     lazy_rss.append(r["rss_MB"])
                     lazy_tp.append(tp)
-                rows.append(f"| {m:g} | {'eager' if eager else 'lazy'} | {r['rss_MB']:.0f} | "
+                rows.append(f"| {m:g} | {'eager' if eager_path else 'lazy'} | {r['rss_MB']:.0f} | "
                             f"{r['wall_s']:.1f} | {tp:.2f} | {r['hits']} |")
             rec.unlink()
     finally:
@@ -168,7 +169,9 @@ def main(quick: bool = False, minutes: list[float] | None = None,
         " HDF5 (uncompressed); `aeproc detect rec.h5 -o cat.h5` in a fresh process per run,"
         " start-up and reading included; peak RSS = the process's VmHWM. `eager` = the"
         " previous whole-record read (`read_stream(lazy=False)`), run at the first length only"
-        " (it needs the record in memory: ~4 bytes per AE sample and more).",
+        " (it needs the record in memory: ~4 bytes per AE sample and more). The catalog is"
+        " written in parts as detection proceeds (`detect_to_file`, atomic); per hit only"
+        " the windows, onsets and tail columns stay in memory until the end.",
         "",
         "| minutes | path | peak RSS (MB) | wall (s) | MS/s (AE) | hits |",
         "|---:|---|---:|---:|---:|---:|",
@@ -191,9 +194,10 @@ def _cli(argv: list[str] | None = None) -> None:
     ap.add_argument("--bursts-per-s", type=float, default=BURSTS_PER_S,
                     help=f"mean bursts per second on the AE channel (default {BURSTS_PER_S})")
     ap.add_argument("--quick", action="store_true", help="1 and 2 minutes only")
+    ap.add_argument("--no-eager", action="store_true", help="the lazy path only")
     args = ap.parse_args(argv)
     lengths = [float(v) for v in args.minutes.split(",")] if args.minutes else None
-    main(quick=args.quick, minutes=lengths, rate=args.bursts_per_s)
+    main(quick=args.quick, minutes=lengths, rate=args.bursts_per_s, eager=not args.no_eager)
 
 
 if __name__ == "__main__":

@@ -264,20 +264,25 @@ def _save_csv(df: pd.DataFrame, path: Path, meta: dict[str, Any]) -> None:
     with atomic_path(path) as tmp:
         with open(tmp, "w", encoding="utf-8", newline="") as fh:
             df.to_csv(fh, index=False, lineterminator="\n")
-        side = {
-            "aeproc_format": _SIDECAR_FORMAT,
-            "aeproc_format_version": 1,
-            "n_rows": meta["n_rows"],
-            "sha256": sha256_file(tmp),
-            "aeproc_version": meta["aeproc_version"],
-            "columns": meta["columns"],
-            "dtypes": meta["dtypes"],
-            "units": {c: describe(c)[0] for c in meta["columns"]},
-            "attrs": meta["attrs"],
-        }
-        with atomic_path(sidecar_path(path)) as tmp_side:
-            tmp_side.write_text(json.dumps(side, ensure_ascii=False, indent=1) + "\n",
-                                encoding="utf-8")  # fmt: skip
+        _write_sidecar(path, meta, sha256_file(tmp))
+
+
+def _write_sidecar(path: Path, meta: dict[str, Any], sha256: str) -> None:
+    """Write the sidecar of the CSV ``path`` (atomically), ``sha256`` its data's checksum."""
+    side = {
+        "aeproc_format": _SIDECAR_FORMAT,
+        "aeproc_format_version": 1,
+        "n_rows": meta["n_rows"],
+        "sha256": sha256,
+        "aeproc_version": meta["aeproc_version"],
+        "columns": meta["columns"],
+        "dtypes": meta["dtypes"],
+        "units": {c: describe(c)[0] for c in meta["columns"]},
+        "attrs": meta["attrs"],
+    }
+    with atomic_path(sidecar_path(path)) as tmp_side:
+        tmp_side.write_text(json.dumps(side, ensure_ascii=False, indent=1) + "\n",
+                            encoding="utf-8")  # fmt: skip
 
 
 def _pyarrow() -> Any:
@@ -292,29 +297,43 @@ def _pyarrow() -> Any:
 def _save_parquet(df: pd.DataFrame, path: Path, meta: dict[str, Any]) -> None:
     pa, pq = _pyarrow()
     table = pa.Table.from_pandas(df, preserve_index=False)
+    table = table.cast(_parquet_schema(table, meta))
+    with atomic_path(path) as tmp:
+        pq.write_table(table, tmp, write_page_checksum=True)
+
+
+def _parquet_schema(table: Any, meta: dict[str, Any]) -> Any:
+    """The schema of a catalog table: units and descriptions per field, aeproc's metadata."""
+    pa, _ = _pyarrow()
     fields = []
     for f in table.schema:
         unit, desc = describe(f.name)
         fields.append(f.with_metadata({"unit": unit, "description": desc}))
     schema_meta = {**(table.schema.metadata or {}), _PARQUET_KEY: json.dumps(meta)}
-    table = table.cast(pa.schema(fields, metadata=schema_meta))
-    with atomic_path(path) as tmp:
-        pq.write_table(table, tmp, write_page_checksum=True)
+    return pa.schema(fields, metadata=schema_meta)
+
+
+def _copy_other_groups(path: Path, f: Any) -> None:
+    """Copy the groups of the HDF5 file ``path`` other than ``catalog`` (and its attributes)
+    into the open file ``f``."""
+    import h5py
+
+    if path.is_file() and h5py.is_hdf5(path):
+        # Keep the file's other groups by copying them into a fresh file (not by
+        # deleting "catalog" in a copy: HDF5 does not reclaim that space, and every
+        # re-save grew the file by the catalog's size).
+        with h5py.File(path, "r") as old:
+            for name in old:
+                if name != "catalog":
+                    old.copy(old[name], f, name)
+            f.attrs.update(old.attrs)
 
 
 def _save_hdf5(df: pd.DataFrame, path: Path, meta: dict[str, Any]) -> None:
     import h5py
 
     with atomic_path(path) as tmp, h5py.File(tmp, "w") as f:
-        if path.is_file() and h5py.is_hdf5(path):
-            # Keep the file's other groups by copying them into a fresh file (not by
-            # deleting "catalog" in a copy: HDF5 does not reclaim that space, and every
-            # re-save grew the file by the catalog's size).
-            with h5py.File(path, "r") as old:
-                for name in old:
-                    if name != "catalog":
-                        old.copy(old[name], f, name)
-                f.attrs.update(old.attrs)
+        _copy_other_groups(path, f)
         g = f.create_group("catalog")
         for c in df.columns:
             col = df[c]

@@ -40,8 +40,9 @@ from aeproc.core.outputs import check_output
 from aeproc.core.timing import ns_to_samples, onset_ns_from
 from aeproc.detection.aic import aic_onsets
 from aeproc.detection.blocks import DEFAULT_CHUNK_SAMPLES
+from aeproc.detection.buffers import check_buffers
 from aeproc.detection.catalog import empty_catalog, group_events
-from aeproc.detection.features import band_column, hit_features
+from aeproc.detection.features import band_column, feature_batches, hit_features
 from aeproc.detection.hits import (
     HitWindows,
     check_fs,
@@ -68,6 +69,7 @@ __all__ = [
     "characteristic",
     "detect",
     "detect_files",
+    "detect_to_file",
     "onsets",
     "threshold_from_dBAE",
     "threshold_hits",
@@ -235,32 +237,48 @@ def detect(
     >>> cat[["onset_sample", "trigger_sample"]].values.tolist(), cat.attrs["onset_method"]
     ([[1002, 1005]], 'aic')
     """
+    s, by_id = _prepare(data, settings, roles, displacement_rate_m_per_s, options)
+    run = _Run(s, chunk_samples=chunk_samples, progress=progress)
+    parts = [p for tid, trs in by_id.items() for p in run.trace(tid, trs)]
+    frames = [p.frame() for p in parts]
+    record_start_ns = min(tr.stats.starttime.ns for trs in by_id.values() for tr in trs)
+    cat = _assemble(frames, s, record_start_ns, displacement_rate_m_per_s)
+    cat.attrs = _attrs(s, roles, record_start_ns, displacement_rate_m_per_s, run, inputs)
+    if s.event_window_s is not None:
+        cat = group_events(cat, window_s=s.event_window_s)
+    return cat
+
+
+def _prepare(data: Stream | Trace, settings: Detection | None, roles: Sequence[str] | None,
+             rate: float | None, options: dict[str, Any]
+             ) -> tuple[Detection, dict[str, list[Trace]]]:
+    """Checked settings and the traces by id; the buffers the settings size are checked
+    against the memory budget here, before any sample is read."""
     s = (Detection() if settings is None else settings).with_options(**options)
     if not isinstance(s, Detection):
         raise AeprocError(f"settings must be an aeproc.settings.Detection, got "
                           f"{type(settings).__name__}")
-    if displacement_rate_m_per_s is not None and not np.isfinite(displacement_rate_m_per_s):
-        raise AeprocError(
-            f"displacement_rate_m_per_s must be finite, got {displacement_rate_m_per_s!r}"
-        )
+    if rate is not None and not np.isfinite(rate):
+        raise AeprocError(f"displacement_rate_m_per_s must be finite, got {rate!r}")
     by_id = _select(data, roles)
-    run = _Run(s, chunk_samples=chunk_samples, progress=progress)
-    frames = [f for tid, trs in by_id.items() for f in run.trace(tid, trs)]
-    record_start_ns = min(tr.stats.starttime.ns for trs in by_id.values() for tr in trs)
-    cat = _assemble(frames, s, record_start_ns, displacement_rate_m_per_s)
-    cat.attrs = {
+    for trs in by_id.values():
+        check_buffers(s, fs=check_fs(trs[0].stats.sampling_rate))
+    return s, by_id
+
+
+def _attrs(s: Detection, roles: Sequence[str] | None, record_start_ns: int, rate: float | None,
+           run: _Run, inputs: list[dict[str, Any]] | None) -> dict[str, Any]:
+    """The catalog's ``attrs`` (before event grouping)."""
+    return {
         "aeproc_version": __version__,
         "detector": {**s.options(), "roles": list(roles) if roles is not None else None},
         "detection_settings": s.to_dict(),
         "onset_method": s.picking.onset,
         "record_start_ns": int(record_start_ns),
-        "displacement_rate_m_per_s": displacement_rate_m_per_s,
+        "displacement_rate_m_per_s": rate,
         "traces": run.trace_info,
         "inputs": list(inputs or []),
     }
-    if s.event_window_s is not None:
-        cat = group_events(cat, window_s=s.event_window_s)
-    return cat
 
 
 def _select(data: Stream | Trace, roles: Sequence[str] | None) -> dict[str, list[Trace]]:
@@ -293,7 +311,7 @@ class _Run:
         self.trace_info: dict[str, Any] = {}
         self.tracks: list[dict[str, list[Any]]] = []  # the noise track of each segment
 
-    def trace(self, tid: str, trs: list[Trace]) -> list[pd.DataFrame]:
+    def trace(self, tid: str, trs: list[Trace]) -> list[_SegHits]:
         segs = _segments(trs, tid)
         meta = _aeproc_meta(segs[0])
         fs = check_fs(segs[0].stats.sampling_rate)
@@ -312,25 +330,23 @@ class _Run:
                                 "gain_dB": gain_dB, "threshold_V": thr,
                                 "noise_sigma_V": tt.sigma_V,
                                 "threshold_source": tt.source, "n_segments": len(segs)}
-        frames = []
+        parts = []
         self.tracks = []
+        role = str(meta.get("role", "") or "")
         for seg in segs:
             where = f" (segment at {seg.stats.starttime})" if len(segs) > 1 else ""
-            f = self.segment(seg, fs=fs, tt=tt, gain_dB=gain_dB, name=f"trace {tid}{where}")
+            p = self.segment(seg, fs=fs, tt=tt, gain_dB=gain_dB, name=f"trace {tid}{where}")
             # the segment's first sample on the trace's grid (exact integer arithmetic)
-            offset = ns_to_samples(seg.stats.starttime.ns - t0_ns, fs)
-            for c in ("start_sample", "onset_sample", "trigger_sample", "peak_sample",
-                      "end_sample", "aic_onset_sample", "tail_end_sample"):  # fmt: skip
-                f[c] = f[c] + offset
-            f.insert(0, "trace_id", tid)
-            f.insert(1, "role", str(meta.get("role", "") or ""))
-            frames.append(f)
+            p.offset = ns_to_samples(seg.stats.starttime.ns - t0_ns, fs)
+            p.tid, p.role = tid, role
+            parts.append(p)
         if self.tracks:
             self.trace_info[tid]["noise_track"] = self.tracks
-        return frames
+        return parts
 
     def segment(self, seg: Trace, *, fs: float, tt: TraceThreshold, gain_dB: float,
-                name: str) -> pd.DataFrame:
+                name: str) -> _SegHits:
+        """A segment's hits, onsets and tail columns (arrays); features come later."""
         s = self.s
         thr = tt.threshold_V
         track = self.noise_track(seg, fs=fs, tt=tt, name=name)
@@ -359,20 +375,10 @@ class _Run:
         feat, band = s.features, _aeproc_meta(seg).get("band_Hz")  # the channel's sensor band
         if feat.sensor_band_kHz is None and band is not None:
             feat = feat.with_options(sensor_band_kHz=(band[0] / 1e3, band[1] / 1e3))
-        if track is None or track[2] is None:
-            f = hit_features(seg.data, w, fs=fs, threshold_V=thr, gain_dB=gain_dB,
-                             features=feat, name=name)
-        else:  # counts at each hit's own window's threshold
-            f = _features_by_window(seg.data, w, track[0], track[2], fs=fs, gain_dB=gain_dB,
-                                    features=feat, name=name)
-        f["aic_onset_sample"] = aic
-        for c, v in tails.columns.items():
-            f[c] = v
-        if pick.onset == "aic":
-            f["onset_sample"] = aic
-        f["onset_ns"] = onset_ns_from(seg.stats.starttime.ns, f["onset_sample"].to_numpy(), fs=fs)
-        return f
-
+        levels = None if track is None or track[2] is None else (track[0], track[2])
+        return _SegHits(seg=seg, fs=fs, threshold_V=thr, gain_dB=gain_dB, name=name, w=w,
+                        aic=aic, tails=tails.columns, levels=levels, features=feat,
+                        aic_onset=pick.onset == "aic")
 
     def noise_track(self, seg: Trace, *, fs: float, tt: TraceThreshold,
                     name: str) -> tuple[np.ndarray, np.ndarray, np.ndarray | None] | None:
@@ -396,6 +402,98 @@ class _Run:
         self.tracks.append({"edges": edges.tolist(), "sigma_V": sig.tolist(),
                             "threshold_V": None if levels is None else levels.tolist()})
         return edges, sig, levels
+
+
+_SAMPLE_COLUMNS = ("start_sample", "onset_sample", "trigger_sample", "peak_sample",
+                   "end_sample", "aic_onset_sample", "tail_end_sample")
+
+
+class _SegHits:
+    """One gap-free segment's hits before their features: windows and per-hit arrays.
+
+    :meth:`frame` measures the features of all hits, or of some (``rows``, ascending), so a
+    catalog can be built and written a part at a time; a hit's row does not depend on the
+    others measured with it.
+    """
+
+    def __init__(self, *, seg: Trace, fs: float, threshold_V: float | None, gain_dB: float,
+                 name: str, w: HitWindows, aic: np.ndarray, tails: dict[str, np.ndarray],
+                 levels: tuple[np.ndarray, np.ndarray] | None, features: Any,
+                 aic_onset: bool) -> None:
+        self.seg, self.fs, self.threshold_V, self.gain_dB, self.name = (
+            seg, fs, threshold_V, gain_dB, name)
+        self.w, self.aic, self.tails, self.levels, self.features = w, aic, tails, levels, features
+        self.aic_onset = aic_onset
+        self.offset, self.tid, self.role = 0, "", ""
+
+    def __len__(self) -> int:
+        return len(self.w)
+
+    def onset_ns(self) -> np.ndarray:
+        """Each hit's onset in integer ns (what :meth:`frame` puts in ``onset_ns``)."""
+        onset = self.aic if self.aic_onset else self.w.trigger
+        return np.asarray(onset_ns_from(self.seg.stats.starttime.ns, onset, fs=self.fs),
+                          dtype=np.int64).reshape(-1)
+
+    def frame(self, rows: np.ndarray | None = None, *, one_batch: bool = False) -> pd.DataFrame:
+        """The catalog rows (before :func:`_assemble`) of all hits or of ``rows``
+        (``one_batch``: measured as one feature batch, :func:`feature_batches`)."""
+        def take(v: np.ndarray) -> np.ndarray:
+            return v if rows is None else v[rows]
+
+        w = self.w if rows is None else HitWindows(
+            start=self.w.start[rows], trigger=self.w.trigger[rows], peak=self.w.peak[rows],
+            end=self.w.end[rows])
+        x, kw = self.seg.data, {"fs": self.fs, "gain_dB": self.gain_dB,
+                                "features": self.features, "name": self.name}
+        if one_batch:
+            kw["batch_samples"] = len(x) + 1
+        if self.levels is None:
+            f = hit_features(x, w, threshold_V=self.threshold_V, **kw)
+        else:  # counts at each hit's own window's threshold
+            f = _features_by_window(x, w, self.levels[0], self.levels[1], **kw)
+        f["aic_onset_sample"] = take(self.aic)
+        for c, v in self.tails.items():
+            f[c] = take(v)
+        if self.aic_onset:
+            f["onset_sample"] = take(self.aic)
+        f["onset_ns"] = onset_ns_from(self.seg.stats.starttime.ns, f["onset_sample"].to_numpy(),
+                                      fs=self.fs)
+        for c in _SAMPLE_COLUMNS:
+            f[c] = f[c] + self.offset
+        f.insert(0, "trace_id", self.tid)
+        f.insert(1, "role", self.role)
+        return f
+
+    def batches(self) -> list[tuple[int, int]]:
+        """The feature batches of the whole segment (:func:`feature_batches`)."""
+        return feature_batches(self.w, n_x=len(self.seg.data), features=self.features)
+
+
+class _Cursor:
+    """The rows of one segment, measured a whole feature batch at a time and handed out in
+    order: the rows are those of the whole frame, bit for bit."""
+
+    def __init__(self, part: _SegHits) -> None:
+        self.part, self.todo = part, part.batches()
+        self.done = 0  # rows handed out
+        self.buf: pd.DataFrame | None = None  # measured rows done… not yet handed out
+        self.measured = 0
+
+    def take(self, upto: int) -> pd.DataFrame:
+        """Rows ``done:upto`` (measuring the batches they need)."""
+        frames = [] if self.buf is None else [self.buf]
+        while self.measured < upto:
+            k0, k1 = self.todo.pop(0)
+            frames.append(self.part.frame(np.arange(k0, k1), one_batch=True))
+            self.measured = k1
+        if not frames:  # nothing measured yet, nothing needed
+            return self.part.frame(np.empty(0, dtype=np.int64))
+        buf = pd.concat(frames, ignore_index=True) if len(frames) > 1 else frames[0]
+        n = upto - self.done
+        out, self.buf = buf.iloc[:n].reset_index(drop=True), buf.iloc[n:].reset_index(drop=True)
+        self.done = upto
+        return out
 
 
 def _window_of(edges: np.ndarray, i: np.ndarray) -> np.ndarray:
@@ -568,10 +666,12 @@ def detect_files(
     -------
     pandas.DataFrame
         The catalog, with ``attrs["inputs"]`` listing each input file and its SHA-256.
+        With ``output`` the catalog is written in parts as detection proceeds
+        (:func:`detect_to_file`) and only its ``trace_id`` column is returned.
     """
     from obspy import Stream
 
-    from aeproc.detection.catalog import _kind, save
+    from aeproc.detection.catalog import _kind
 
     paths = [Path(p) for p in paths]
     if not paths:
@@ -603,11 +703,112 @@ def detect_files(
         stream = Stream()
         for p in paths:
             stream += _read_any(p, sampling_rate_Hz)
+    for trs in _select(stream, options.get("roles", ("hf",))).values():
+        check_buffers(settings, fs=check_fs(trs[0].stats.sampling_rate))  # before hashing
     inputs = [{"path": str(p), "sha256": sha256_file(p)} for p in files]
-    cat = detect(stream, settings, inputs=inputs, **options)
-    if output is not None:
+    if output is not None:  # the catalog is written in parts as detection proceeds
+        return detect_to_file(stream, settings, output=output, inputs=inputs, **options)
+    return detect(stream, settings, inputs=inputs, **options)
+
+
+#: Catalog rows measured and written at once by :func:`detect_to_file`.
+PART_ROWS = 1 << 16
+
+
+def detect_to_file(
+    data: Stream | Trace,
+    settings: Detection | None = None,
+    *,
+    output: str | os.PathLike[str],
+    roles: Sequence[str] | None = ("hf",),
+    displacement_rate_m_per_s: float | None = None,
+    chunk_samples: int | None = DEFAULT_CHUNK_SAMPLES,
+    progress: bool = False,
+    inputs: list[dict[str, Any]] | None = None,
+    part_rows: int = PART_ROWS,
+    **options: Any,
+) -> pd.DataFrame:
+    """:func:`detect` and :func:`aeproc.detection.catalog.save`, in memory that does not
+    grow with the catalog: the features are measured and written ``part_rows`` hits at a
+    time (:class:`aeproc.detection._catalog_writer.CatalogWriter`, atomic).
+
+    The file loads to the frame ``save(detect(data, ...), output)`` writes (same rows,
+    order, columns, dtypes and attrs). Per hit only the windows, onsets and tail columns
+    (~100 bytes) are held until the end. Parameters as :func:`detect`; ``output`` the
+    catalog file (``.h5``, ``.parquet`` or ``.csv``).
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per hit of the file, in its order, with only the ``trace_id`` column (as a
+        categorical: a byte per hit) and the file's ``attrs``; load the file for the rest.
+    """
+    from aeproc.detection._catalog_writer import CatalogWriter
+
+    s, by_id = _prepare(data, settings, roles, displacement_rate_m_per_s, options)
+    run = _Run(s, chunk_samples=chunk_samples, progress=progress)
+    parts = [p for tid, trs in by_id.items() for p in run.trace(tid, trs)]
+    record_start_ns = min(tr.stats.starttime.ns for trs in by_id.values() for tr in trs)
+    rate = displacement_rate_m_per_s
+    attrs = _attrs(s, roles, record_start_ns, rate, run, inputs)
+    empty = [p.frame(np.empty(0, dtype=np.int64)) for p in parts]
+    if (len({tuple(f.columns) for f in empty}) > 1 or len({tuple(f.dtypes) for f in empty}) > 1
+            or any(p.levels is not None or (np.diff(p.onset_ns()) < 0).any() for p in parts)):
+        # traces of different rates (different default bands: the whole frame's union),
+        # counts at a noise track's levels, or onsets out of order within a segment
+        from aeproc.detection.catalog import save
+
+        log.info("the catalog is assembled whole (columns differ between traces, a noise "
+                 "track's thresholds, or onsets out of order)")
+        cat = _assemble([p.frame() for p in parts], s, record_start_ns, rate)
+        cat.attrs = attrs
+        if s.event_window_s is not None:
+            cat = group_events(cat, window_s=s.event_window_s)
         save(cat, output)
-    return cat
+        return _ids(cat["trace_id"].to_numpy(dtype=object), cat.attrs)
+    order, events, tids, code = _order(parts, s)
+    if s.event_window_s is not None:
+        attrs = {**attrs, "event_window_s": float(s.event_window_s)}
+    first = np.cumsum([0] + [len(p) for p in parts])
+    n = int(first[-1])
+    cursors = [_Cursor(p) for p in parts]
+    with CatalogWriter(output, n_rows=n, attrs=attrs) as wr:
+        for r0 in range(0, max(n, 1), int(part_rows)):
+            r1 = min(n, r0 + int(part_rows))
+            which = np.searchsorted(first, order[r0:r1], side="right") - 1  # each row's part
+            # onsets in order within each part: its rows in r0:r1 are the next ones
+            upto = [c.done + int((which == i).sum()) for i, c in enumerate(cursors)]
+            frames = [c.take(u) for c, u in zip(cursors, upto, strict=True)]
+            cat = _assemble(frames, s, record_start_ns, rate)
+            cat["hit_id"] = np.arange(r0, r0 + len(cat), dtype=np.int64)
+            cat["event_id"] = (np.full(len(cat), -1, dtype=np.int64) if events is None
+                               else events[r0:r0 + len(cat)])
+            wr.write(cat)
+    return _ids(pd.Categorical.from_codes(code[order], categories=tids), attrs)
+
+
+def _ids(trace_id: Any, attrs: dict[str, Any]) -> pd.DataFrame:
+    """The ``trace_id`` column of a written catalog, as a categorical frame with its attrs."""
+    out = pd.DataFrame({"trace_id": pd.Categorical(trace_id)})
+    out.attrs = attrs
+    return out
+
+
+def _order(parts: list[_SegHits], s: Detection
+           ) -> tuple[np.ndarray, np.ndarray | None, list[str], np.ndarray]:
+    """The catalog order of all hits (indices into the parts' hits, concatenated), as
+    :func:`_assemble` sorts them, each row's ``event_id`` (None without grouping: all -1),
+    the sorted trace ids and each hit's index among them."""
+    onset = (np.concatenate([p.onset_ns() for p in parts]) if parts
+             else np.empty(0, dtype=np.int64))
+    tids = sorted({p.tid for p in parts})
+    code = (np.concatenate([np.full(len(p), tids.index(p.tid), dtype=np.int32) for p in parts])
+            if parts else np.empty(0, dtype=np.int32))
+    order = np.lexsort((code, onset))  # stable: as sort_values(kind="stable")
+    if s.event_window_s is None:
+        return order, None, tids, code
+    ev = group_events(pd.DataFrame({"onset_ns": onset[order]}), window_s=s.event_window_s)
+    return order, ev["event_id"].to_numpy(dtype=np.int64), tids, code
 
 
 def _experiment_files(exp: Any, toml_path: Path) -> list[Path]:

@@ -44,7 +44,8 @@ from aeproc.detection.hits import HitWindows, amplitude_dBAE, check_fs
 from aeproc.settings.detection import DEFAULT_BAND_FRACTIONS, Features
 
 __all__ = ["OPENAE_COLUMNS", "SPECTRUM_CONVENTIONS", "SpectrumConvention", "band_column",
-           "default_bands", "hit_features", "spectrum_convention", "trace_bands"]
+           "default_bands", "feature_batches", "hit_features", "spectrum_convention",
+           "trace_bands"]
 
 
 @dataclass(frozen=True)
@@ -179,18 +180,64 @@ def spectrum_convention(features: Features) -> SpectrumConvention:
 def _batches(windows: HitWindows, batch_samples: int, need_end: np.ndarray
              ) -> Iterator[tuple[int, int, int, int]]:
     """Yield ``(k0, k1, lo, hi)``: hits ``k0:k1`` lie in samples ``[lo, hi)`` of at most
-    ``batch_samples`` (or one hit, if longer); ``need_end`` is each hit's last sample + 1."""
+    ``batch_samples`` (or one hit, if longer); ``need_end`` is each hit's last sample + 1.
+
+    The samples the batch's hits copy (pretrigger, hit and spectrum windows, concatenated)
+    are held to ``batch_samples`` too, so a long pretrigger over many hits does not
+    multiply the batch's memory.
+    """
     # one sample before the trigger is read too: counts look at the pair (trigger - 1, trigger)
     lo_all = np.maximum(np.minimum(windows.start, windows.trigger - 1), 0)
     hi_all = np.maximum.accumulate(need_end) if len(windows) else need_end
+    copied = np.cumsum(2 * (need_end - windows.start)) if len(windows) else need_end
     k0 = 0
     n = len(windows)
     while k0 < n:
         lo = int(lo_all[k0])
         k1 = int(np.searchsorted(hi_all, lo + batch_samples, side="right"))
+        base = int(copied[k0 - 1]) if k0 else 0
+        k1 = min(k1, int(np.searchsorted(copied, base + batch_samples, side="right")))
         k1 = max(k1, k0 + 1)
         yield k0, k1, lo, int(hi_all[k1 - 1])
         k0 = k1
+
+
+def _need_end(windows: HitWindows, conv: SpectrumConvention, n_x: int) -> np.ndarray:
+    """One past the last sample each hit's features read (hit, or fixed-length spectrum)."""
+    spec_start = windows.start if conv.origin == "start" else windows.trigger
+    need_end = windows.end + 1
+    if conv.fixed_length:
+        need_end = np.maximum(need_end, np.minimum(spec_start + conv.nfft, n_x))
+    return need_end
+
+
+def feature_batches(windows: HitWindows, *, n_x: int, features: Features | None = None,
+                    batch_samples: int = 1 << 22) -> list[tuple[int, int]]:
+    """The hits ``k0:k1`` that :func:`hit_features` measures together, batch by batch.
+
+    A hit's features can differ in the last bit with the batch it is measured in (the
+    batched FFTs and products round by the batch's shape), so a catalog measured a part at
+    a time takes whole batches: ``hit_features(x, windows[k0:k1], batch_samples=n_x + 1)``
+    for each batch gives the rows of the whole call exactly.
+
+    Parameters
+    ----------
+    windows : HitWindows
+        The hits.
+    n_x : int
+        Samples of the record.
+    features : aeproc.settings.Features, optional
+        As for :func:`hit_features`.
+    batch_samples : int
+        As for :func:`hit_features`.
+
+    Returns
+    -------
+    list of (int, int)
+    """
+    conv = spectrum_convention(Features() if features is None else features)
+    need_end = _need_end(windows, conv, int(n_x))
+    return [(k0, k1) for k0, k1, _, _ in _batches(windows, int(batch_samples), need_end)]
 
 
 def _segment_sums(values: np.ndarray, offsets: np.ndarray) -> np.ndarray:
@@ -288,9 +335,7 @@ def hit_features(
                      rolloff=feat.rolloff_fraction)
     n_x = len(x)
     spec_start = windows.start if conv.origin == "start" else windows.trigger
-    need_end = windows.end + 1
-    if conv.fixed_length:
-        need_end = np.maximum(need_end, np.minimum(spec_start + conv.nfft, n_x))
+    need_end = _need_end(windows, conv, n_x)
     parts: list[dict[str, np.ndarray]] = []
     for k0, k1, lo, hi in _batches(windows, int(batch_samples), need_end):
         block = read_block(x, lo, hi, name=name)  # as stored; only hit samples go to float64

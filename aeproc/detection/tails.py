@@ -157,6 +157,36 @@ class _Hit:
             self.sq_sum += amp * amp * self.tau / 4.0 * -math.expm1(-2.0 * span / self.tau)
 
 
+class _Hits:
+    """The analyses of many hits as arrays (one entry per hit; no per-hit objects kept)."""
+
+    __slots__ = ("a", "abs_sum", "alpha", "b", "b_free", "sq_sum", "tau")
+
+    def __init__(self, n: int) -> None:
+        self.b = np.zeros(n, dtype=np.int64)
+        self.b_free = np.zeros(n, dtype=np.int64)
+        self.a = np.zeros(n, dtype=np.int64)
+        self.alpha = np.full(n, np.nan)
+        self.tau = np.full(n, np.nan)
+        self.abs_sum = np.zeros(n)
+        self.sq_sum = np.zeros(n)
+
+    def __len__(self) -> int:
+        return len(self.b)
+
+    def put(self, k: int, h: _Hit) -> None:
+        """Store hit ``k``."""
+        self.b[k], self.b_free[k], self.a[k] = h.b, h.b_free, h.a
+        self.alpha[k], self.tau[k] = h.alpha, h.tau
+        self.abs_sum[k], self.sq_sum[k] = h.abs_sum, h.sq_sum
+
+    def get(self, k: int) -> _Hit:
+        """Hit ``k`` as a :class:`_Hit`."""
+        return _Hit(b=int(self.b[k]), b_free=int(self.b_free[k]), alpha=float(self.alpha[k]),
+                    tau=float(self.tau[k]), a=int(self.a[k]), abs_sum=float(self.abs_sum[k]),
+                    sq_sum=float(self.sq_sum[k]))
+
+
 _KERNELS: Any = None
 #: Most fit samples (envelope values) one kernel call holds (a batch of hits).
 _FIT_BATCH = 1 << 21
@@ -174,18 +204,18 @@ def _kernels() -> Any:
 
 def _analyse_many(x: Any, a: np.ndarray, peak: np.ndarray, end: np.ndarray,
                   limit: np.ndarray, sig: np.ndarray, *, w: int, n_tail: int,
-                  name: str) -> list[_Hit]:
+                  name: str) -> _Hits:
     """Tail analysis of hits ``x[a[k]:…]`` (``limit`` the next hit's ``a``), compiled."""
     if not isinstance(x, np.ndarray) or isinstance(x, np.ma.MaskedArray):
-        out = []  # any other source: read what each hit needs, and scan that
+        out = _Hits(len(a))  # any other source: read what each hit needs, and scan that
         n = source_length(x, name=name)
         for k in range(len(a)):
             lo, hi = int(a[k]), min(n, int(end[k]) + 1 + n_tail)
             y = read_block(x, lo, hi, name=name)
             h = _analyse_many(y, a[k:k + 1] - lo, peak[k:k + 1] - lo, end[k:k + 1] - lo,
                               limit[k:k + 1] - lo, sig[k:k + 1], w=w, n_tail=n_tail,
-                              name=name)[0]
-            out.append(_Hit(b=h.b + lo, b_free=h.b_free + lo, alpha=h.alpha, tau=h.tau,
+                              name=name).get(0)
+            out.put(k, _Hit(b=h.b + lo, b_free=h.b_free + lo, alpha=h.alpha, tau=h.tau,
                             a=h.a + lo, abs_sum=h.abs_sum, sq_sum=h.sq_sum))
         return out
     scan, means = _kernels()
@@ -197,7 +227,7 @@ def _analyse_many(x: Any, a: np.ndarray, peak: np.ndarray, end: np.ndarray,
     w_i = int(w)
     # a bound of each hit's fit samples: batches of hits whose fits fit in the buffers
     bound = np.maximum(np.minimum(np.minimum(n, end + 1 + n_tail), limit) - (peak + w_i // 2), 0)
-    out: list[_Hit] = []
+    out = _Hits(len(a))
     k0 = 0
     while k0 < len(a):
         k1 = k0 + max(1, int(np.searchsorted(np.cumsum(bound[k0:]), _FIT_BATCH, side="right")))
@@ -214,8 +244,8 @@ def _analyse_many(x: Any, a: np.ndarray, peak: np.ndarray, end: np.ndarray,
         mv = np.zeros((k1 - k0, 2))
         means(tbuf, vbuf, ints, mv)
         for k in range(k1 - k0):
-            out.append(_finish(k0 + k, ints[k], sums[k], mv[k], tbuf, vbuf, a=a, limit=limit,
-                               sigma=float(sig[k0 + k])))
+            out.put(k0 + k, _finish(k0 + k, ints[k], sums[k], mv[k], tbuf, vbuf, a=a,
+                                    limit=limit, sigma=float(sig[k0 + k])))
         k0 = k1
     return out
 
@@ -288,12 +318,14 @@ def tail_energies(x: Any, windows: HitWindows, *, fs: float, sigma: float | np.n
     kw = {"w": w, "n_tail": n_tail, "name": name}
     # every hit analysed at once up to the next hit; again, alone, when a tail joins it
     first = _analyse_many(x, a, peak, end, np.r_[a[1:], n], sig, **kw)
-    kept: list[int] = []
-    hits: list[_Hit] = []
-    k = 0
+    kept = np.empty(n_hits, dtype=np.int64)
+    hits = _Hits(n_hits)
+    n_kept = k = 0
     while k < n_hits:
         j = k + 1  # the next hit not (yet) joined to this one
-        h = first[k]
+        if not merge:  # no joins: the first analysis is the result
+            break
+        h = first.get(k)
         while (merge and j < n_hits and trig[j] < h.b_free and
                abs(float(x[int(peak[j])])) <= h.envelope(int(peak[j]))
                + TAIL_MARGIN_SIGMA * float(sig[k])):
@@ -303,11 +335,22 @@ def tail_energies(x: Any, windows: HitWindows, *, fs: float, sigma: float | np.n
             j += 1
             limit = np.array([a[j] if j < n_hits else n])
             h = _analyse_many(x, a[k:k + 1], peak[k:k + 1], end[k:k + 1], limit, sig[k:k + 1],
-                              **kw)[0]
-        kept.append(k)
-        hits.append(h)
+                              **kw).get(0)
+        kept[n_kept] = k
+        hits.put(n_kept, h)
+        n_kept += 1
         k = j
-    return _result(windows, (trig, peak, end), kept, hits, fs)
+    if not merge:
+        return _result(windows, (trig, peak, end), np.arange(n_hits, dtype=np.int64), first, fs)
+    return _result(windows, (trig, peak, end), kept[:n_kept], _take(hits, n_kept), fs)
+
+
+def _take(hits: _Hits, n: int) -> _Hits:
+    """The first ``n`` hits of ``hits``."""
+    out = _Hits(0)
+    for f in _Hits.__slots__:
+        setattr(out, f, getattr(hits, f)[:n])
+    return out
 
 
 def _setup(x: Any, windows: HitWindows, *, fs: float, sigma: Any, onset: np.ndarray,
@@ -328,15 +371,20 @@ def _setup(x: Any, windows: HitWindows, *, fs: float, sigma: Any, onset: np.ndar
 
 
 def _result(windows: HitWindows, tpe: tuple[np.ndarray, np.ndarray, np.ndarray],
-            kept: list[int], hits: list[_Hit], fs: float) -> TailResult:
+            kept: np.ndarray, hits: _Hits | list[_Hit], fs: float) -> TailResult:
     """The kept hits (``tpe``: their trigger, peak, end arrays) and their columns."""
+    if isinstance(hits, list):  # per-hit objects (the NumPy reference loop of the tests)
+        arr = _Hits(len(hits))
+        for k, h in enumerate(hits):
+            arr.put(k, h)
+        hits = arr
     trig, peak, end = tpe
     idx = np.asarray(kept, dtype=np.int64)
     out = HitWindows(start=windows.start[idx], trigger=trig[idx], peak=peak[idx], end=end[idx])
     cols = {
-        "signal_strength_total_Vs": np.array([h.abs_sum for h in hits]) / fs,
-        "energy_total_V2s": np.array([h.sq_sum for h in hits]) / fs,
-        "tail_end_sample": np.array([h.b for h in hits], dtype=np.int64),
-        "decay_time_s": np.array([h.tau for h in hits]) / fs,
+        "signal_strength_total_Vs": hits.abs_sum / fs,
+        "energy_total_V2s": hits.sq_sum / fs,
+        "tail_end_sample": hits.b.astype(np.int64, copy=True),
+        "decay_time_s": hits.tau / fs,
     }
     return TailResult(windows=out, kept=idx, columns=cols)

@@ -145,3 +145,26 @@ def test_detect_on_a_bad_input_has_its_one_outcome(case, tmp_path, capsys):
     assert re.search(pattern, lines[0]), lines[0]
     assert _digests(d) == before  # no input changed
     assert out.exists() == (code == 0)  # a catalog exactly when the command succeeded
+
+
+@pytest.mark.parametrize(("option", "value", "setting"), [
+    ("--pretrigger-s", "1e9", "pretrigger_s"),
+    ("--max-duration-s", "1e5", "max_duration_s"),
+])
+def test_detect_refuses_a_buffer_over_the_memory_budget(option, value, setting, tmp_path,
+                                                        capsys):
+    """A setting whose buffers would not fit the memory budget (default 4 GB) is one line,
+    exit 2, before any reading — naming the setting, its value and the size it needs."""
+    d = tmp_path / "in"
+    d.mkdir()
+    rec = d / "rec.h5"
+    aio.write(Stream([_record()]), rec)
+    out = tmp_path / "out" / "catalog.h5"
+    code = main(["detect", str(rec), "-o", str(out), "--threshold-V", "0.01", option, value])
+    captured = capsys.readouterr()
+    assert code == 2, captured.err
+    lines = captured.err.strip().splitlines()
+    assert len(lines) == 1, lines
+    assert re.search(rf"{setting} = {float(value)!r} needs [0-9.e+]+ bytes .* over the memory "
+                     rf"budget of 4e\+09 bytes .*lower {setting}$", lines[0]), lines[0]
+    assert not out.exists()

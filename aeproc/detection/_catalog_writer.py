@@ -1,0 +1,204 @@
+"""A catalog written in parts: what :func:`aeproc.detection.catalog.save` writes, streamed.
+
+:class:`CatalogWriter` takes the catalog's rows in consecutive parts (DataFrames with the
+same columns and dtypes) and writes them as they come: CSV lines appended (the SHA-256 of
+the bytes computed on the way, the sidecar written at the end), Parquet row groups
+(``pyarrow.parquet.ParquetWriter``), HDF5 resizable datasets. Everything goes to the
+temporary file of :func:`aeproc.core._util.atomic_path`, renamed into place only when the
+last part is in and the row count matches the one declared at the start: a run killed or
+failing half-way leaves the old file (or none), never a partial catalog. The file then
+loads (:func:`aeproc.detection.catalog.load`) to the same frame the whole-frame ``save`` of
+the concatenated parts gives: rows, order, columns, dtypes and attrs.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import json
+from pathlib import Path
+from types import TracebackType
+from typing import Any
+
+import pandas as pd
+
+from aeproc.core._util import atomic_path
+from aeproc.core.errors import AeprocError
+
+__all__ = ["CatalogWriter"]
+
+#: Rows per HDF5 chunk of the resizable catalog datasets.
+_H5_CHUNK_ROWS = 1 << 16
+
+
+class CatalogWriter:
+    """Write a catalog of ``n_rows`` rows in parts, atomically (module docstring).
+
+    Parameters
+    ----------
+    path : path
+        The catalog file; the extension gives the format unless ``format`` is given.
+    n_rows : int
+        The rows the parts will hold in all (recorded in the file before the rows are).
+    attrs : dict
+        The catalog's ``df.attrs`` (JSON-serialisable).
+    format : {'parquet', 'csv', 'hdf5'}, optional
+        The format, whatever the extension.
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> from aeproc.detection.catalog import load
+    >>> p = pathlib.Path(tempfile.mkdtemp()) / "c.csv"
+    >>> with CatalogWriter(p, n_rows=3, attrs={"a": 1}) as wr:
+    ...     wr.write(pd.DataFrame({"x": [1, 2]}))
+    ...     wr.write(pd.DataFrame({"x": [3]}))
+    >>> load(p).x.tolist(), load(p).attrs
+    ([1, 2, 3], {'a': 1})
+    """
+
+    def __init__(self, path: str | Path, *, n_rows: int, attrs: dict[str, Any],
+                 format: str | None = None) -> None:
+        from aeproc.detection.catalog import _kind
+
+        self.path = Path(path)
+        self.kind = _kind(self.path, format)
+        self.n_rows = int(n_rows)
+        self.attrs = attrs
+        self.written = 0
+        self.meta: dict[str, Any] | None = None
+        self._stack = contextlib.ExitStack()
+        self._tmp: Path | None = None
+        self._fh: Any = None
+        self._sha: Any = None
+
+    def __enter__(self) -> CatalogWriter:
+        self._tmp = self._stack.enter_context(atomic_path(self.path))
+        return self
+
+    def write(self, part: pd.DataFrame) -> None:
+        """Append the rows of ``part`` (same columns and dtypes as the first part)."""
+        from aeproc.detection.catalog import _meta
+
+        df = part.copy(deep=False)
+        df.attrs = self.attrs
+        meta = _meta(df)  # checks the columns' contents, as save() does
+        if self.meta is None:
+            self.meta = {**meta, "n_rows": self.n_rows}
+            self._open(df)
+        elif (meta["columns"], meta["dtypes"]) != (self.meta["columns"], self.meta["dtypes"]):
+            raise AeprocError(f"catalog part for {str(self.path)!r} has columns/dtypes "
+                              f"{meta['dtypes']}, the first part {self.meta['dtypes']}")
+        if self.written + len(df) > self.n_rows:
+            raise AeprocError(f"catalog {str(self.path)!r}: more rows than the {self.n_rows} "
+                              "declared")
+        {"csv": self._csv, "parquet": self._parquet, "hdf5": self._hdf5}[self.kind](df)
+        self.written += len(df)
+
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> None:
+        try:
+            if exc_type is None:
+                if self.meta is None:
+                    raise AeprocError(f"catalog {str(self.path)!r}: no part was written "
+                                      "(a catalog with no rows is written as one empty part)")
+                if self.written != self.n_rows:
+                    raise AeprocError(f"catalog {str(self.path)!r}: {self.written} rows "
+                                      f"written, {self.n_rows} declared")
+                self._close()
+        except BaseException as err:
+            self._abort()
+            self._stack.__exit__(type(err), err, err.__traceback__)
+            raise
+        if exc_type is not None:
+            self._abort()
+        self._stack.__exit__(exc_type, exc, tb)
+
+    # --- formats -------------------------------------------------------------------------
+
+    def _open(self, df: pd.DataFrame) -> None:
+        assert self._tmp is not None
+        assert self.meta is not None
+        if self.kind == "csv":
+            self._fh = open(self._tmp, "w", encoding="utf-8", newline="")  # noqa: SIM115
+            self._sha = hashlib.sha256()
+        elif self.kind == "parquet":
+            from aeproc.detection.catalog import _parquet_schema, _pyarrow
+
+            pa, pq = _pyarrow()
+            table = pa.Table.from_pandas(df, preserve_index=False)
+            self._schema = _parquet_schema(table, self.meta)
+            self._fh = pq.ParquetWriter(self._tmp, self._schema, write_page_checksum=True)
+        else:
+            self._open_hdf5(df)
+
+    def _open_hdf5(self, df: pd.DataFrame) -> None:
+        import h5py
+
+        from aeproc.detection.catalog import _copy_other_groups, describe
+
+        self._fh = h5py.File(self._tmp, "w")
+        _copy_other_groups(self.path, self._fh)
+        g = self._fh.create_group("catalog")
+        for c in df.columns:
+            col = df[c]
+            if col.dtype.kind in "biuf":
+                dt: Any = col.to_numpy().dtype
+            else:
+                dt = h5py.string_dtype("utf-8")
+            chunks = (_H5_CHUNK_ROWS,) if self.n_rows else None
+            ds = g.create_dataset(str(c), shape=(0,), maxshape=(None,), dtype=dt,
+                                  chunks=chunks)
+            unit, desc = describe(str(c))
+            ds.attrs["unit"] = unit
+            ds.attrs["description"] = desc
+        self._group = g
+
+    def _csv(self, df: pd.DataFrame) -> None:
+        text = df.to_csv(index=False, lineterminator="\n", header=self.written == 0)
+        data = text.encode("utf-8")
+        self._sha.update(data)
+        self._fh.write(text)
+
+    def _parquet(self, df: pd.DataFrame) -> None:
+        from aeproc.detection.catalog import _pyarrow
+
+        pa, _ = _pyarrow()
+        if len(df) or self.n_rows == 0:
+            table = pa.Table.from_pandas(df, preserve_index=False)
+            self._fh.write_table(table.cast(self._schema))
+
+    def _hdf5(self, df: pd.DataFrame) -> None:
+        n0, n1 = self.written, self.written + len(df)
+        for c in df.columns:
+            ds = self._group[str(c)]
+            ds.resize((n1,))
+            col = df[c]
+            if len(df):
+                ds[n0:n1] = (col.to_numpy() if col.dtype.kind in "biuf"
+                             else col.to_numpy(dtype=object))
+
+    def _close(self) -> None:
+        assert self.meta is not None
+        if self.kind == "csv":
+            from aeproc.detection.catalog import _write_sidecar
+
+            self._fh.close()
+            _write_sidecar(self.path, self.meta, self._sha.hexdigest())
+        elif self.kind == "parquet":
+            self._fh.close()
+        else:
+            g = self._group
+            for k in ("columns", "dtypes", "attrs"):
+                g.attrs[k] = json.dumps(self.meta[k], ensure_ascii=False)
+            g.attrs["aeproc_version"] = self.meta["aeproc_version"]
+            g.attrs["n_rows"] = self.meta["n_rows"]
+            self._fh.close()
+        self._fh = None
+
+    def _abort(self) -> None:
+        if self._fh is not None:
+            with contextlib.suppress(Exception):
+                self._fh.close()
+            self._fh = None
+
