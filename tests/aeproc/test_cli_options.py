@@ -15,7 +15,7 @@ COMMANDS = sorted(build_parser()._subparsers._group_actions[0].choices)
 
 
 def test_every_command_is_listed():
-    assert len(COMMANDS) == len(_COMMANDS) == 7
+    assert len(COMMANDS) == len(_COMMANDS) == 9
 
 
 @pytest.mark.parametrize("command", COMMANDS)

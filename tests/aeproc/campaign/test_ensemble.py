@@ -60,8 +60,10 @@ def test_identical_at_one_and_two_workers_and_to_a_serial_loop(two_workers, ense
     assert not res2.failed
     assert len(res2.ran) == 16
     out1 = tmp_path / "one"
+    # in-process clusters host an HTTP server even without a dashboard: a free port (":0")
+    # instead of 8787, which the module's cluster may hold
     with LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
-                      dashboard_address=None, silence_logs=logging.ERROR) as cl, \
+                      dashboard_address=":0", silence_logs=logging.ERROR) as cl, \
             Client(cl) as c:
         res1 = run_ensemble(ensemble, out1, scheduler=c)
     # the independent serial loop: simulate with the documented per-run seeds
@@ -154,8 +156,10 @@ def test_a_failed_run_is_reported_and_the_others_finish(ensemble, tmp_path):
     out = tmp_path / "fail"
     victim = run_specs(ensemble, out)[3]
     os.makedirs(victim["path"])  # a folder where the run's file goes: the rename fails
+    # in-process clusters host an HTTP server even without a dashboard: a free port (":0")
+    # instead of 8787, which the module's cluster may hold
     with LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
-                      dashboard_address=None, silence_logs=logging.ERROR) as cl, \
+                      dashboard_address=":0", silence_logs=logging.ERROR) as cl, \
             Client(cl) as c:
         res = run_ensemble(ensemble, out, scheduler=c)
     assert list(res.failed) == [victim["key"]]
