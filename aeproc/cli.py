@@ -377,66 +377,66 @@ def _run_paper(args: argparse.Namespace) -> int:
     return 0
 
 
-def _cmd_campaign(sub: argparse._SubParsersAction) -> None:
+def _dask_command(sub: argparse._SubParsersAction, name: str, *, help: str, description: str,
+                  progress_help: str) -> argparse.ArgumentParser:
+    """A subcommand run on Dask: its TOML file, ``-o OUT``, ``--scheduler``, ``--workers``."""
     p = _add_parser(
+        sub, name, help=help, description=description,
+        example=f"aeproc {name} {name}.toml -o {name}-out --workers 2\n"
+                f"  aeproc {name} {name}.toml -o {name}-out --scheduler tcp://head:8786")
+    p.add_argument("file", metavar=name.upper(), help=f"{name} .toml")
+    p.add_argument("-o", "--out", required=True, metavar="OUT", help="output folder")
+    p.add_argument("--scheduler", metavar="ADDRESS", default=None,
+                   help="address of a running Dask scheduler, or 'config' (Dask's own "
+                   "configuration); default: an embedded local cluster")
+    p.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="worker processes of the embedded cluster (default: the cores)")
+    p.add_argument("--progress", action="store_true", default=None, help=progress_help)
+    return p
+
+
+def _run_on_dask(run: Callable[..., Any], args: argparse.Namespace) -> int:
+    """Run a campaign or an ensemble; exit 1 when any of its tasks failed."""
+    result = run(args.file, args.out, scheduler=args.scheduler, workers=args.workers,
+                 progress=args.progress)
+    print(result.text())
+    return 1 if result.failed else 0
+
+
+def _cmd_campaign(sub: argparse._SubParsersAction) -> None:
+    p = _dask_command(
         sub, "campaign", help="process every experiment of a campaign on Dask (resumable)",
         description="Run one task per experiment of CAMPAIGN (a campaign.toml: experiment "
         "files or globs, shared [processing], per-experiment overrides; docs/campaigns.md) on "
         "an embedded local Dask cluster or an existing one, into OUT: experiments/<name>/, "
         "the campaign catalog catalog/experiment=<name>/part-0.parquet, summary.csv/.parquet "
         "and campaign.html. Experiments done for the same inputs and settings are skipped.",
-        example="aeproc campaign campaign.toml -o campaign-out --workers 2\n"
-                "  aeproc campaign campaign.toml -o campaign-out --scheduler tcp://head:8786")
-    p.add_argument("campaign", metavar="CAMPAIGN", help="campaign .toml")
-    p.add_argument("-o", "--out", required=True, metavar="OUT", help="output folder")
-    p.add_argument("--scheduler", metavar="ADDRESS", default=None,
-                   help="address of a running Dask scheduler, or 'config' (Dask's own "
-                   "configuration); default: an embedded local cluster")
-    p.add_argument("--workers", type=int, default=None, metavar="N",
-                   help="worker processes of the embedded cluster (default: the cores)")
-    p.add_argument("--progress", action="store_true", default=None,
-                   help="show the progress bar even when stderr is not a terminal")
+        progress_help="show the progress bar even when stderr is not a terminal")
     p.set_defaults(func=_run_campaign)
 
 
 def _run_campaign(args: argparse.Namespace) -> int:
     from aeproc.campaign.engine import run_campaign
 
-    result = run_campaign(args.campaign, args.out, scheduler=args.scheduler,
-                          workers=args.workers, progress=args.progress)
-    print(result.text())
-    return 1 if result.failed else 0
+    return _run_on_dask(run_campaign, args)
 
 
 def _cmd_ensemble(sub: argparse._SubParsersAction) -> None:
-    p = _add_parser(
+    p = _dask_command(
         sub, "ensemble", help="run an ensemble of fiber-bundle or scene runs on Dask (resumable)",
         description="Run one task per (parameter point, seed) of ENSEMBLE (a TOML file with an "
         "[ensemble] table: kind fbm or scene, base parameters, a grid, seeds; docs/campaigns.md) "
         "on an embedded local Dask cluster or an existing one, into OUT: runs/<key>.npz and one "
         "CSV per aggregate table (fbm: stress, energy, energy_pdf; scene: completeness, "
         "detection). Saved runs are skipped.",
-        example="aeproc ensemble ensemble.toml -o ensemble-out --workers 2\n"
-                "  aeproc ensemble ensemble.toml -o ensemble-out --scheduler tcp://head:8786")
-    p.add_argument("ensemble", metavar="ENSEMBLE", help="ensemble .toml")
-    p.add_argument("-o", "--out", required=True, metavar="OUT", help="output folder")
-    p.add_argument("--scheduler", metavar="ADDRESS", default=None,
-                   help="address of a running Dask scheduler, or 'config' (Dask's own "
-                   "configuration); default: an embedded local cluster")
-    p.add_argument("--workers", type=int, default=None, metavar="N",
-                   help="worker processes of the embedded cluster (default: the cores)")
-    p.add_argument("--progress", action="store_true", default=False,
-                   help="show a progress bar over the runs")
+        progress_help="show a progress bar over the runs")
     p.set_defaults(func=_run_ensemble)
 
 
 def _run_ensemble(args: argparse.Namespace) -> int:
     from aeproc.campaign.ensemble import run_ensemble
 
-    result = run_ensemble(args.ensemble, args.out, scheduler=args.scheduler,
-                          workers=args.workers, progress=args.progress)
-    print(result.text())
-    return 1 if result.failed else 0
+    return _run_on_dask(run_ensemble, args)
 
 
 _COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [

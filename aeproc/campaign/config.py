@@ -35,11 +35,11 @@ from __future__ import annotations
 import glob
 import os
 import re
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from aeproc.core._toml import read_toml
 from aeproc.core.errors import AeprocError
 from aeproc.settings import Processing
 
@@ -102,12 +102,7 @@ class Campaign:
             Any bad key or value, naming the file, the key, the value and what is allowed.
         """
         p = Path(path)
-        if not p.is_file():
-            raise FileNotFoundError(f"{p}: no such campaign file")
-        try:
-            doc = tomllib.loads(p.read_text(encoding="utf-8"))
-        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-            raise AeprocError(f"{p}: not valid TOML ({exc})") from None
+        doc = read_toml(p, what="campaign")
         return cls.from_dict(doc, base_dir=p.resolve().parent, source=str(p), path=p)
 
     @classmethod

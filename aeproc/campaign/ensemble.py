@@ -53,7 +53,6 @@ import json
 import math
 import os
 import sys
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -61,6 +60,7 @@ from typing import Any, Literal
 
 import numpy as np
 
+from aeproc.core._toml import read_toml
 from aeproc.core._util import atomic_path, get_logger
 from aeproc.core._version import __version__
 from aeproc.core.errors import AeprocError
@@ -269,12 +269,7 @@ class Ensemble:
     def load(cls, path: str | os.PathLike[str]) -> Ensemble:
         """Read the ``[ensemble]`` table of a TOML file."""
         p = Path(path)
-        try:
-            doc = tomllib.loads(p.read_text(encoding="utf-8"))
-        except FileNotFoundError:
-            raise AeprocError(f"{p}: no such ensemble file") from None
-        except tomllib.TOMLDecodeError as exc:
-            raise AeprocError(f"{p}: not valid TOML: {exc}") from None
+        doc = read_toml(p, what="ensemble")
         if "ensemble" not in doc:
             raise AeprocError(f"{p}: no [ensemble] table")
         return cls.from_dict(doc["ensemble"], origin=str(p), folder=p.parent)

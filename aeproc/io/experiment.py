@@ -55,13 +55,13 @@ from __future__ import annotations
 import contextlib
 import fnmatch
 import os
-import tomllib
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from aeproc.core._toml import read_toml
 from aeproc.core._util import atomic_path, get_logger
 from aeproc.core.errors import AeprocError
 from aeproc.io._common import ROLES, add_processing, aeproc_meta
@@ -301,12 +301,7 @@ class Experiment:
         >>> st = exp.read_stream()  # doctest: +SKIP
         """
         p = Path(path)
-        if not p.is_file():
-            raise FileNotFoundError(f"{p}: no such experiment file")
-        try:
-            doc = tomllib.loads(p.read_text(encoding="utf-8"))
-        except tomllib.TOMLDecodeError as exc:
-            raise AeprocError(f"{p}: not valid TOML ({exc})") from None
+        doc = read_toml(p, what="experiment")
         exp = cls.from_dict(doc, base_dir=p.resolve().parent, source=str(p),
                             check_files=check_files)
         object.__setattr__(exp, "path", p)

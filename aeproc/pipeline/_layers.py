@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from aeproc.core._toml import read_toml
 from aeproc.core._util import sha256_file
 from aeproc.core._version import __version__
 from aeproc.core.errors import AeprocError
@@ -34,15 +35,8 @@ def read_settings_file(path: str | os.PathLike[str], *,
     :meth:`aeproc.settings.Processing.to_dict`, as :meth:`Results.settings_toml` writes it);
     comments are free. Raises :class:`~aeproc.core.errors.AeprocError` naming the file.
     """
-    import tomllib
-
     p = Path(path)
-    if not p.is_file():
-        raise FileNotFoundError(f"{p}: no such settings file")
-    try:
-        doc = tomllib.loads(p.read_text(encoding="utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise AeprocError(f"{p}: not a valid TOML settings file ({exc})") from None
+    doc = read_toml(p, what="settings")
     unknown = sorted(set(doc) - set(allowed))
     if unknown:
         raise AeprocError(f"{p}: unknown table/key {unknown[0]!r} in a settings file; "

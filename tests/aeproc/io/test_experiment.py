@@ -162,7 +162,7 @@ BAD = [
     (HEAD, "", r"needs at least one \[\[channels\]\] entry"),
     (HEAD, CHANNELS.replace('file = "force.npy"', 'file = "nope.npy"'),
      r"#1: file = 'nope.npy': no such file"),
-    (HEAD + "x = [", "", r"not valid TOML"),
+    (HEAD + "x = [", "", r"not a valid TOML experiment file"),
 ]
 
 
