@@ -44,7 +44,8 @@ if TYPE_CHECKING:
 
 __all__ = ["COMPARED", "hardware_comparison"]
 
-#: Features compared: catalog column of the hardware table ↔ aeproc's column (same units).
+#: Features compared: column of the hardware table ↔ aeproc's (same units). The last four
+#: are derived from aeproc's features by AEwin's own relations (:func:`_derived`).
 COMPARED: dict[str, str] = {
     "amplitude_dBAE": "amplitude_dBAE",
     "rise_time_s": "rise_time_s",
@@ -52,7 +53,17 @@ COMPARED: dict[str, str] = {
     "counts": "counts",
     "energy_V2s": "energy_V2s",
     "signal_strength_Vs": "signal_strength_Vs",
+    "peak_frequency_Hz": "peak_frequency_Hz",
+    "centroid_frequency_Hz": "centroid_frequency_Hz",
+    "average_frequency_Hz": "average_frequency_Hz",
+    "reverberation_frequency_Hz": "reverberation_frequency_Hz",
+    "initiation_frequency_Hz": "initiation_frequency_Hz",
+    "mistras_energy_counts": "mistras_energy_counts",
 }
+
+#: One MISTRAS energy count in V·s of signal strength (AEwin's relation, exact on the files:
+#: ``ENER = floor(SS / (2048 × 3.05 pV·s))``, 16-bit saturating; docs/mistras.md).
+MISTRAS_ENERGY_COUNT_VS = 2048 * 3.05e-12
 
 _ORIGINS = ("hardware", "crossing")
 
@@ -78,6 +89,24 @@ def _window(x: np.ndarray, d: HitDefinition, fs: float, pretrigger: int,
     p = pretrigger
     return HitWindows(np.array([p]), np.array([p]), np.array([max(int(w.peak[k]), p)]),
                       np.array([max(int(w.end[k]), p)]))
+
+
+def _derived(f: pd.Series) -> dict[str, float]:
+    """AEwin's features that follow from aeproc's by AEwin's definitions (whole kHz, floor).
+
+    A-FRQ = counts / duration, R-FRQ = (counts − counts to peak) / (duration − rise time),
+    I-FRQ = counts to peak / rise time, ENER = floor(SS / one energy count).
+    """
+    def khz(n: float, t: float) -> float:
+        return float(np.floor(n / t / 1e3) * 1e3) if t > 0 else 0.0
+
+    c, cp = float(f["counts"]), float(f["counts_to_peak"])
+    d, r = float(f["duration_s"]), float(f["rise_time_s"])
+    ss = float(f.get("signal_strength_Vs", np.nan))
+    return {"average_frequency_Hz": khz(c, d), "reverberation_frequency_Hz": khz(c - cp, d - r),
+            "initiation_frequency_Hz": khz(cp, r),
+            "mistras_energy_counts": float(min(np.floor(ss / MISTRAS_ENERGY_COUNT_VS + 1e-9),
+                                               65535))}
 
 
 def hardware_comparison(stream: Stream, hardware_hits: pd.DataFrame, *,
@@ -137,6 +166,9 @@ def hardware_comparison(stream: Stream, hardware_hits: pd.DataFrame, *,
         if w is None:
             continue
         f = hit_features(x, w, fs=fs, threshold_V=d.threshold_V, features=features).iloc[0]
+        f = f.copy()
+        for k, v in _derived(f).items():  # AEwin's quantisation of these (whole kHz)
+            f[k] = v
         row = {"hit_id": h.get("hit_id", -1), "channel": h.get("channel", -1),
                "waveform_index": int(h.waveform_index),
                "samples": int(w.end[0] - w.trigger[0] + 1)}

@@ -36,7 +36,8 @@ def _burst() -> tuple[Stream, pd.DataFrame]:
                                   pretrigger_samples=PRE)
     hits = pd.DataFrame({"hit_id": [0], "channel": [1], "waveform_index": [0],
                          "duration_s": [400e-6], "rise_time_s": [5e-6], "counts": [40],
-                         "amplitude_dBAE": [80.0], "energy_V2s": [1e-9]})
+                         "amplitude_dBAE": [80.0], "energy_V2s": [1e-9],
+                         "average_frequency_Hz": [100e3]})
     return Stream([tr]), hits
 
 
@@ -55,6 +56,10 @@ def test_the_two_origins_differ_by_the_latency_in_closed_form():
     # period's crossing (at first < PRE) is not counted
     assert cr.counts_aeproc == 40
     assert hw.counts_aeproc == 39
+    # AEwin's relations on aeproc's values: 40 crossings over the hit's duration, whole kHz
+    # (floor); one MISTRAS energy count is 2048 × 3.05 pV·s of signal strength
+    assert cr.average_frequency_Hz_aeproc == np.floor(40 / cr.duration_s_aeproc / 1e3) * 1e3
+    assert 90e3 <= cr.average_frequency_Hz_aeproc <= 100e3  # a 100 kHz tone, 40 periods
     # the hardware's values are carried unchanged beside aeproc's
     assert hw.duration_s_hardware == 400e-6
     # the largest sample of the sampled sine, in dB re 1 µV (float round-off only)
@@ -109,3 +114,9 @@ def test_micro_shm_agrees_with_aewin_from_the_hardware_hit_time(mistras_dir):
     # the 1 % goal; the storage quanta are far finer
     assert within_rel("energy_V2s", 0.01) == 1.0
     assert within_rel("signal_strength_Vs", 0.01) == 1.0
+    # MISTRAS energy counts from aeproc's signal strength by AEwin's relation: 31/31 exact
+    # to one count (the count quantum, 6.2 nV·s)
+    assert within("mistras_energy_counts", 1.0) == 1.0
+    # peak frequency: the largest bin of the hit's spectrum within 5 kHz of AEwin's P-FRQ
+    # for 22/31 (71 %, measured; docs/mistras.md: AEwin's FFT is not identified)
+    assert within("peak_frequency_Hz", 5e3) >= 0.65
