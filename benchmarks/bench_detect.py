@@ -15,6 +15,10 @@ Tables:
    :func:`aeproc.detection.stalta.onsets` and :func:`aeproc.detection.features.hit_features`. Also
    the
    constant-threshold detector (:func:`aeproc.detection.hits.threshold_hits` + features).
+   Then the command rows (``aeproc detect`` against ObsPy's ``recursive_sta_lta`` alone),
+   the whole threshold detection with all features in a warm process against the same
+   function in the same process (issue 18: goal ≥ 4×), and the start-up of ``aeproc detect``
+   on a small file with the first call of each compiled kernel.
 2. Fidelity knobs of the STA/LTA (error vs time on a 2·10⁷-sample excerpt): method,
    block warm-up ``warmup_lta``, and the record dtype (float32 vs float64), against
    ObsPy's whole-record function on the float64 samples.
@@ -239,6 +243,110 @@ def _worker_obspy_cf(h5: str) -> dict:
     return {"n": len(x), "s": best}
 
 
+def _worker_warm_detect(h5: str) -> dict:
+    """The whole threshold detection with all features, in a warm process, against ObsPy's
+    ``recursive_sta_lta`` alone on the same float32 samples: interleaved, best of each.
+
+    aeproc: ``aeproc.read`` (samples memory-mapped) then ``detect`` with the defaults
+    (constant threshold at 6 burst-free noise σ, HDT/PDT/HLT, tails, AIC onsets, every
+    feature and spectrum); also ``threshold_hits`` + ``hit_features`` alone. ObsPy: its
+    function on the samples already in memory (its float64 copy included).
+    """
+    from obspy.signal.trigger import recursive_sta_lta
+
+    import aeproc
+    from aeproc.detection.detector import detect
+    from aeproc.detection.features import hit_features
+    from aeproc.detection.hits import threshold_hits
+    from aeproc.detection.noise import burst_free_sigma
+
+    st = aeproc.read(h5)
+    x = st[0].data
+    thr = 6 * burst_free_sigma(x)
+    nsta, nlta = round(CLI_STA_S * FS), round(CLI_LTA_S * FS)
+
+    def ours():
+        return detect(st)
+
+    def parts():
+        w = threshold_hits(x, fs=FS, threshold_V=thr, hdt_s=200e-6, pretrigger_s=50e-6)
+        return len(hit_features(x, w, fs=FS, threshold_V=thr))
+
+    def obspy():
+        return recursive_sta_lta(x, nsta, nlta)
+
+    t_first = time.perf_counter()
+    n_hits = len(ours())  # first call: compiled kernels loaded from numba's cache
+    t_first = time.perf_counter() - t_first
+    parts()
+    obspy()
+    best = {"detect": np.inf, "parts": np.inf, "obspy": np.inf}
+    ratios = []
+    for _ in range(3):  # interleaved rounds: each sees the same load
+        round_t = {}
+        for k, fn in (("detect", ours), ("parts", parts), ("obspy", obspy)):
+            t0 = time.perf_counter()
+            fn()
+            round_t[k] = time.perf_counter() - t0
+            best[k] = min(best[k], round_t[k])
+        ratios.append(round_t["obspy"] / round_t["detect"])
+    return {"n": len(x), "hits": n_hits, "first_s": t_first, "detect_s": best["detect"],
+            "parts_s": best["parts"], "obspy_s": best["obspy"], "ratios": ratios,
+            "rss_mb": _rss_mb()}
+
+
+#: A fresh process running `aeproc detect` on a small file, the first call of every compiled
+#: kernel timed by wrapping numba's dispatcher (what the kernels cost at start-up).
+_STARTUP_CODE = """
+import json, sys, time
+T = time.perf_counter
+t0 = T()
+import numba.core.dispatcher as nd
+t_numba = T() - t0
+loads, orig = {}, nd.Dispatcher._compile_for_args
+def wrapped(self, *a, **k):
+    t = T()
+    try:
+        return orig(self, *a, **k)
+    finally:
+        loads[self.py_func.__module__.rsplit('.', 1)[-1] + '.' + self.py_func.__name__] = T() - t
+nd.Dispatcher._compile_for_args = wrapped
+from aeproc.cli import main
+t_imp = T() - t0
+try:
+    main(['detect', sys.argv[1], '-o', sys.argv[2]])
+except SystemExit:
+    pass
+print(json.dumps({'total': T() - t0, 'numba': t_numba, 'cli': t_imp, 'loads': loads}))
+"""
+
+
+def _startup_rows(folder: Path, repeat: int = 3) -> dict:
+    """Median start-up of `aeproc detect` on a 2·10⁵-sample file, kernel by kernel."""
+    from obspy import Stream, Trace, UTCDateTime
+
+    from aeproc.io.hdf5 import write_stream
+
+    tiny = folder / "tiny.h5"
+    tr = Trace(_generate(200_000, seed=9, rate_per_s=CLI_RATE_PER_S),
+               header={"sampling_rate": FS, "starttime": UTCDateTime(2024, 1, 1)})
+    write_stream(Stream([tr]), tiny)
+    runs = []
+    for k in range(repeat + 1):  # the first run may write numba's caches: not counted
+        out = subprocess.run([sys.executable, "-c", _STARTUP_CODE, str(tiny),
+                              str(folder / "tiny_cat.h5")], capture_output=True, text=True,
+                             check=False)
+        if out.returncode != 0:
+            raise RuntimeError(out.stderr[-3000:])
+        if k:
+            runs.append(json.loads(out.stdout.strip().splitlines()[-1]))
+    med = lambda vals: float(np.median(list(vals)))  # noqa: E731
+    names = sorted({n for r in runs for n in r["loads"]})
+    return {"total": med(r["total"] for r in runs), "numba": med(r["numba"] for r in runs),
+            "cli": med(r["cli"] for r in runs),
+            "loads": {n: med(r["loads"].get(n, 0.0) for r in runs) for n in names}}
+
+
 def _time_command(argv: list[str], repeat: int = 3) -> tuple[float, str]:
     """Best wall time of ``argv`` in fresh processes, and its last stdout line."""
     best, last = float("inf"), ""
@@ -272,7 +380,8 @@ def _cli_rows(h5: Path, folder: Path) -> dict:
 
 
 WORKERS = {"obspy_cf": _worker_obspy_cf, "baseline": _worker_baseline, "aeproc": _worker_aeproc,
-           "threshold": _worker_threshold, "fidelity": _worker_fidelity}  # fmt: skip
+           "threshold": _worker_threshold, "fidelity": _worker_fidelity,
+           "warm_detect": _worker_warm_detect}  # fmt: skip
 
 
 def _run_worker(kind: str, path: Path | str) -> dict:
@@ -312,6 +421,8 @@ def main(quick: bool = False) -> str:
         if gen.returncode != 0:
             raise RuntimeError(gen.stderr[-3000:])
         cli = _cli_rows(folder / "cli.h5", folder)
+        warm = _run_worker("warm_detect", folder / "cli.h5")
+        start = _startup_rows(folder)
 
     same_onsets = base["onsets"] == ours["onsets"]
     ss_rel = (
@@ -368,6 +479,40 @@ def main(quick: bool = False) -> str:
         f"| `python -c 'import aeproc.cli'` | {cli['import_s']:.2f} | |",
         "",
         f"Output: {cli['line']}",
+        "",
+        "### Threshold detection with all features against ObsPy's `recursive_sta_lta` alone "
+        "(warm process)",
+        "",
+        f"The same record ({warm['n']:.3g} float32 samples, ~{CLI_RATE_PER_S:g} bursts/s) read "
+        "with `aeproc.read` (memory-mapped) in one process; `detect(st)` with the defaults "
+        "(constant threshold at 6 burst-free noise σ, HDT/PDT/HLT, tails, every feature and "
+        "spectrum) against ObsPy's `recursive_sta_lta` on the same samples (its float64 copy "
+        "included), timed in the same process, three interleaved rounds, best of each. "
+        "Goal: ratio ≥ 4.",
+        "",
+        "| what | time (s) | throughput (MS/s) |",
+        "|---|---:|---:|",
+        f"| `detect(st)` (threshold, all features; {warm['hits']} hits) | "
+        f"{warm['detect_s']:.3f} | {warm['n'] / warm['detect_s'] / 1e6:.0f} |",
+        f"| `threshold_hits` + `hit_features` alone | {warm['parts_s']:.3f} | "
+        f"{warm['n'] / warm['parts_s'] / 1e6:.0f} |",
+        f"| ObsPy `recursive_sta_lta` alone | {warm['obspy_s']:.3f} | "
+        f"{warm['n'] / warm['obspy_s'] / 1e6:.0f} |",
+        f"| ratio ObsPy / `detect` (goal ≥ 4) | {warm['obspy_s'] / warm['detect_s']:.2f} | "
+        f"rounds: {', '.join(f'{r:.2f}' for r in warm['ratios'])} |",
+        f"| first `detect` of the process (kernels loaded) | {warm['first_s']:.3f} | |",
+        "",
+        "### Start-up: `aeproc detect` on a 2·10⁵-sample file (numba caches warm)",
+        "",
+        f"Fresh process, median of 3: whole command {start['total']:.2f} s, `import numba` "
+        f"{start['numba']:.2f} s, `import aeproc.cli` (numba included) {start['cli']:.2f} s. "
+        "First call of each compiled kernel (the first pays numba's one-off target set-up: "
+        "registries, `scipy.linalg` for its BLAS check, `cffi`/`pycparser`, LLVM):",
+        "",
+        "| kernel | first call (s) |",
+        "|---|---:|",
+        *(f"| `{k}` | {v:.3f} |" for k, v in sorted(start["loads"].items(),
+                                                    key=lambda t: -t[1])),
         "",
         f"### STA/LTA fidelity ({fid['n']:.2g}-sample excerpt; error = max |cf/cf_ref − 1| "
         "against ObsPy on the whole float64 excerpt)",

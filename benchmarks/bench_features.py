@@ -16,16 +16,31 @@ of ``--repeat`` runs, hits per second:
 (The session that added the presets measured the then-committed ``hit_features`` at
 15 099 hits/s against 15 341 for the new default: 1.02×.)
 
+Second table (issue 18): hits of exactly 1024 samples (one FFT length, nfft = 1024) in a
+float32 record, one core (scipy.fft's default of one worker, numba single-threaded):
+
+5. *spectral features alone* (the batched rFFT with its compiled fill and per-row sums,
+   ``features._Spectral``), against *rFFT alone* (``scipy.fft.rfft`` of the same rows,
+   already tapered, in the same 256-row calls: the floor of any spectral step) and a
+   *per-hit NumPy loop* (taper, ``np.fft.rfft``, |X|², peak, centroid, bands per hit);
+6. *all features* (``hit_features`` with default settings) on the same hits.
+
+With ``--against REV`` the ``features.py`` of a git revision (``git show``, read-only) is
+timed on the same hits in the same run, and the largest relative difference of each
+column against it is printed (the round-off bound of a change).
+
 Usage::
 
-    .venv/bin/python benchmarks/bench_features.py [--quick] [--repeat N]
+    .venv/bin/python benchmarks/bench_features.py [--quick] [--repeat N] [--against REV]
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib.util
+import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -78,7 +93,136 @@ def best(fn, repeat: int) -> float:
     return min(times)
 
 
-def main(quick: bool = False, repeat: int = 5) -> str:
+FFT_ROWS = 256  # rows per rFFT call of the reference (the features' own chunking)
+
+
+def uniform_hits(n_hits: int, length: int, rng: np.random.Generator):
+    """A float32 record of ``n_hits`` back-to-back hits of ``length`` samples each."""
+    from aeproc.detection.hits import HitWindows
+
+    x = (0.01 * rng.standard_normal(n_hits * length)).astype(np.float32)
+    start = np.arange(n_hits, dtype=np.int64) * length
+    peak = start + rng.integers(0, length, n_hits)
+    return x, HitWindows(start=start, trigger=start, peak=peak, end=start + length - 1)
+
+
+def rfft_alone(x, length: int):
+    """``scipy.fft.rfft`` of the hits' rows, tapered beforehand (untimed), FFT_ROWS at a time."""
+    import scipy.fft
+
+    rows = x.reshape(-1, length).astype(np.float64) * np.hamming(length)
+
+    def run() -> None:
+        for r0 in range(0, len(rows), FFT_ROWS):
+            scipy.fft.rfft(rows[r0 : r0 + FFT_ROWS], axis=1)
+    return run
+
+
+def numpy_loop(x, w, fs: float) -> None:
+    """Peak, centroid and four band powers per hit, one ``np.fft.rfft`` per hit."""
+    f = None
+    for s, e in zip(w.trigger.tolist(), w.end.tolist(), strict=True):
+        hit = x[s : e + 1].astype(np.float64)
+        P = np.abs(np.fft.rfft(hit * np.hamming(len(hit)))) ** 2
+        if f is None:
+            f = np.fft.rfftfreq(len(hit), 1 / fs)
+            edges = np.searchsorted(f, np.array([0, 62.5e3, 125e3, 250e3, 500e3]))
+        _ = f[np.argmax(P)], (P @ f) / P.sum(), np.add.reduceat(P, edges[:-1])
+
+
+def spectral_alone(x, w, fs: float):
+    """The spectral step of ``hit_features`` on its own (one call over the whole record)."""
+    from aeproc.detection.features import _Spectral, default_bands, spectrum_convention
+    from aeproc.settings import Features
+
+    spec = _Spectral(fs=fs, bands=default_bands(fs), conv=spectrum_convention(Features()),
+                     openae=False, rolloff=0.85)
+    return lambda: spec(x, w.trigger, w.end - w.trigger + 1)
+
+
+def load_rev(rev: str):
+    """``aeproc/detection/features.py`` of git revision ``rev`` as a module (or None)."""
+    out = subprocess.run(["git", "-C", str(REPO), "show", f"{rev}:aeproc/detection/features.py"],
+                         capture_output=True, text=True, check=False)
+    if out.returncode != 0:
+        return None
+    path = Path(tempfile.mkdtemp(prefix="bench_features_")) / "features_rev.py"
+    path.write_text(out.stdout)
+    spec = importlib.util.spec_from_file_location("features_rev", path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules["features_rev"] = module  # dataclasses look their module up
+    spec.loader.exec_module(module)
+    return module
+
+
+def max_rel_diff(a, b) -> dict[str, float]:
+    """Largest |a - b| / |b| of each float column (NaN where both are NaN: 0)."""
+    out = {}
+    for c in a.columns:
+        u, v = a[c].to_numpy(), b[c].to_numpy()
+        if u.dtype.kind != "f":
+            out[c] = 0.0 if np.array_equal(u, v) else float("inf")
+            continue
+        with np.errstate(invalid="ignore", divide="ignore"):
+            r = np.abs(u - v) / np.abs(v)
+        r[(u == v) | (np.isnan(u) & np.isnan(v))] = 0.0
+        out[c] = float(np.nanmax(r)) if len(r) else 0.0
+    return out
+
+
+def uniform_table(quick: bool, repeat: int, against: str | None) -> list[str]:
+    """Table 2: 1024-sample hits, spectral step against the rFFT floor and a NumPy loop."""
+    fs, length = 1e6, 1024
+    n_hits = 5_000 if quick else 50_000
+    x, w = uniform_hits(n_hits, length, np.random.default_rng(1))
+    spec = spectral_alone(x, w, fs)
+    spec()  # compiled kernels loaded (numba cache) before the clock
+    hit_features(x, w, fs=fs, threshold_V=0.03)
+    runs = {"rFFT alone (scipy.fft, 256 rows a call, taper untimed)": rfft_alone(x, length),
+            "spectral features alone (`_Spectral`)": spec,
+            "all features (`hit_features`, defaults)": lambda: hit_features(x, w, fs=fs,
+                                                                            threshold_V=0.03)}
+    loop_hits = min(n_hits, 5_000)
+    runs["per-hit NumPy loop (spectral only)"] = lambda: numpy_loop(x, w.__class__(
+        start=w.start[:loop_hits], trigger=w.trigger[:loop_hits], peak=w.peak[:loop_hits],
+        end=w.end[:loop_hits]), fs)
+    old = load_rev(against) if against else None
+    if old is not None:
+        old.hit_features(x, w, fs=fs, threshold_V=0.03)
+        runs[f"all features, `features.py` of {against}"] = lambda: old.hit_features(
+            x, w, fs=fs, threshold_V=0.03)
+    times = {}
+    for _ in range(repeat):  # interleaved: each round sees the same load
+        for k, fn in runs.items():
+            t0 = time.perf_counter()
+            fn()
+            times[k] = min(times.get(k, np.inf), time.perf_counter() - t0)
+    hits = {k: (loop_hits if "loop" in k else n_hits) for k in runs}
+    ref = times["rFFT alone (scipy.fft, 256 rows a call, taper untimed)"] / n_hits
+    rows = [f"| {k} | {hits[k] / t:,.0f} | {t / hits[k] * 1e6:.2f} | {t / hits[k] / ref:.2f} |"
+            for k, t in times.items()]
+    lines = [
+        "",
+        f"### {n_hits} hits of {length} samples (float32, nfft = {length}), one core",
+        "",
+        f"Best of {repeat} interleaved rounds; µs per hit and the ratio to the rFFT alone in "
+        "the same run (the machine is shared: the ratios are the comparable numbers). Goal: "
+        "spectral features ≥ 100 000 hits/s.",
+        "",
+        "| run | hits/s | µs per hit | × rFFT alone |",
+        "|---|---:|---:|---:|",
+        *rows,
+    ]
+    if old is not None:
+        new = hit_features(x, w, fs=fs, threshold_V=0.03)
+        d = max_rel_diff(new, old.hit_features(x, w, fs=fs, threshold_V=0.03))
+        worst = sorted(d.items(), key=lambda t: -t[1])[:6]
+        lines += ["", f"Largest relative differences against {against} (same hits): "
+                  + ", ".join(f"`{c}` {v:.1e}" for c, v in worst) + "."]
+    return lines
+
+
+def main(quick: bool = False, repeat: int = 5, against: str | None = None) -> str:
     """Run the benchmark; return its markdown section (``benchmarks/run_all.py``)."""
     fs = 1e6
     x = record(400_000 if quick else 4_000_000, np.random.default_rng(0))
@@ -111,6 +255,7 @@ def main(quick: bool = False, repeat: int = 5) -> str:
         "Recommendation: keep the OpenAE set off unless its features are needed; openae-core "
         "stays a test reference (the vectorised set needs no extra dependency and matches it "
         "to float32 round-off).",
+        *uniform_table(quick, repeat, against),
     ])
 
 
@@ -118,5 +263,7 @@ if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="4·10⁵ samples instead of 4·10⁶")
     ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--against", default=None,
+                    help="git revision whose features.py is timed and compared too")
     args = ap.parse_args()
-    print(main(quick=args.quick, repeat=args.repeat))
+    print(main(quick=args.quick, repeat=args.repeat, against=args.against))

@@ -26,6 +26,12 @@ from its first to its last threshold crossing (see :mod:`aeproc.detection.hits`)
   of ``P = |X|²`` (a fraction, 0–1). Default bands: :func:`default_bands`.
 - With ``openae=True`` the 19 OpenAE standard hit features (:data:`OPENAE_COLUMNS`,
   openae.io), on the hit's samples and on the same spectrum.
+
+A hit's features depend only on its own samples and the settings, not on the other hits
+measured with it: the sums are compiled per-hit passes in sample order and per-row passes
+over its spectrum in bin order (:mod:`aeproc.detection._feature_kernels`), and the spectra
+of a batch are one batched ``scipy.fft.rfft`` per FFT length whose rows are independent.
+Any split of the hits into calls or batches gives the same bits.
 """
 
 from __future__ import annotations
@@ -198,7 +204,8 @@ def _batches(windows: HitWindows, batch_samples: int, need_end: np.ndarray
         base = int(copied[k0 - 1]) if k0 else 0
         k1 = min(k1, int(np.searchsorted(copied, base + batch_samples, side="right")))
         k1 = max(k1, k0 + 1)
-        yield k0, k1, lo, int(hi_all[k1 - 1])
+        # a later hit's pretrigger may reach before this one's (windows out of order)
+        yield k0, k1, min(lo, int(lo_all[k0:k1].min())), int(hi_all[k1 - 1])
         k0 = k1
 
 
@@ -215,10 +222,12 @@ def feature_batches(windows: HitWindows, *, n_x: int, features: Features | None 
                     batch_samples: int = 1 << 22) -> list[tuple[int, int]]:
     """The hits ``k0:k1`` that :func:`hit_features` measures together, batch by batch.
 
-    A hit's features can differ in the last bit with the batch it is measured in (the
-    batched FFTs and products round by the batch's shape), so a catalog measured a part at
-    a time takes whole batches: ``hit_features(x, windows[k0:k1], batch_samples=n_x + 1)``
-    for each batch gives the rows of the whole call exactly.
+    A hit's features depend only on its own samples and the settings, not on the batch it
+    is measured in (every sum is the hit's own, in sample or bin order, and every FFT row is
+    the hit's own spectrum; ``tests/aeproc/detection/test_features_batches.py``), so any
+    split of the hits gives the rows of the whole call bit for bit. The batches are where a
+    call reads the record (a bounded block each): a catalog measured a part at a time may
+    follow them to read each sample once.
 
     Parameters
     ----------
@@ -240,28 +249,17 @@ def feature_batches(windows: HitWindows, *, n_x: int, features: Features | None 
     return [(k0, k1) for k0, k1, _, _ in _batches(windows, int(batch_samples), need_end)]
 
 
-def _segment_sums(values: np.ndarray, offsets: np.ndarray) -> np.ndarray:
-    """Sums of ``values`` over segments ``[offsets[k], offsets[k+1])`` (0 for empty ones).
-
-    Each segment is summed on its own (``np.add.reduceat``), so a small hit next to a
-    large one keeps full relative precision (a difference of cumulative sums would not).
-    """
-    out = np.zeros(len(offsets) - 1)
-    nonempty = offsets[1:] > offsets[:-1]
-    if nonempty.any():
-        # empty segments have no length, so consecutive non-empty starts bound each sum
-        v = values.astype(np.float64, copy=False)
-        out[nonempty] = np.add.reduceat(v, offsets[:-1][nonempty])
-    return out
-
-
-def _check(windows: HitWindows, threshold_V: float | None, name: str) -> None:
+def _check(windows: HitWindows, threshold_V: float | None, name: str, n_x: int) -> None:
     if threshold_V is not None and not (np.isfinite(threshold_V) and threshold_V > 0):
         raise AeprocError(f"threshold_V must be finite and > 0, got {threshold_V!r}")
     if np.any(windows.end < windows.trigger) or np.any(windows.peak < windows.trigger) or np.any(
         windows.peak > windows.end
     ):
         raise AeprocError(f"hit windows of {name} must satisfy trigger ≤ peak ≤ end")
+    if len(windows) and (windows.start.min() < 0 or windows.trigger.min() < 0
+                         or windows.end.max() >= n_x):
+        raise AeprocError(f"hit windows of {name} must lie within its {n_x} samples "
+                          f"(0 ≤ start, trigger and end < {n_x})")
 
 
 def hit_features(
@@ -330,61 +328,52 @@ def hit_features(
                           f"{type(features).__name__}")
     bands = trace_bands(feat, fs, name=name)
     conv = spectrum_convention(feat)
-    _check(windows, threshold_V, name)
+    n_x = len(x)
+    _check(windows, threshold_V, name, n_x)
     spec = _Spectral(fs=fs, bands=bands, conv=conv, openae=feat.openae,
                      rolloff=feat.rolloff_fraction)
-    n_x = len(x)
     spec_start = windows.start if conv.origin == "start" else windows.trigger
     need_end = _need_end(windows, conv, n_x)
     parts: list[dict[str, np.ndarray]] = []
     for k0, k1, lo, hi in _batches(windows, int(batch_samples), need_end):
-        block = read_block(x, lo, hi, name=name)  # as stored; only hit samples go to float64
+        block = read_block(x, lo, hi, name=name)  # as stored: the kernels widen per sample
+        if not block.dtype.isnative:  # numba reads native byte order only
+            block = block.astype(block.dtype.newbyteorder("="))
         s = windows.trigger[k0:k1] - lo
         e = windows.end[k0:k1] - lo
-        # hit samples of all hits in the batch, concatenated (a loop over hits, not samples)
-        seg, off = _concat(block, s, e + 1)
-        out = _time_features(block, seg, off, s, windows.peak[k0:k1] - lo,
+        out = _time_features(block, s, e, windows.peak[k0:k1] - lo,
                              windows.start[k0:k1] - lo, fs=fs, threshold_V=threshold_V)
         if conv.origin == "trigger" and not conv.fixed_length:
-            sseg, soff = seg, off
-        else:
+            a, b = s, e + 1
+        else:  # from the origin: the hit, or nfft samples up to the record's end
             a = spec_start[k0:k1] - lo
-            b = np.minimum(a + conv.nfft, hi - lo) if conv.fixed_length else e + 1
-            sseg, soff = _concat(block, a, b)
-        out.update(spec(sseg, soff))
+            b = np.minimum(a + conv.nfft, n_x - lo) if conv.fixed_length else e + 1
+        out.update(spec(block, a, b - a))
         if feat.openae:
-            out.update(_openae_time(seg, off, fs=fs))
+            out.update(_openae_time(block, s, e, fs=fs))
         parts.append(out)
     return _frame(windows, parts, fs=fs, gain_dB=gain_dB, spec=spec)
 
 
-def _concat(block: np.ndarray, a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``block[a[k]:b[k]]`` of every hit, concatenated in float64, and their offsets."""
-    bounds = zip(a.tolist(), b.tolist(), strict=True)
-    seg = np.concatenate([block[i:j] for i, j in bounds]).astype(np.float64)
-    return seg, np.concatenate(([0], np.cumsum(b - a)))
-
-
-def _time_features(block: np.ndarray, seg: np.ndarray, off: np.ndarray, s: np.ndarray,
-                   p: np.ndarray, st: np.ndarray, *, fs: float, threshold_V: float | None
+def _time_features(block: np.ndarray, s: np.ndarray, e: np.ndarray, p: np.ndarray,
+                   st: np.ndarray, *, fs: float, threshold_V: float | None
                    ) -> dict[str, np.ndarray]:
-    """Amplitude, V·s, energy, noise RMS and counts of the hits of one batch."""
+    """Amplitude, V·s, energy, noise RMS and counts of the hits of one batch (one compiled
+    pass over each hit's samples as stored; every hit's sums its own, in sample order)."""
+    from aeproc.detection import _feature_kernels as fk
+
     k = len(s)
-    out = {"amplitude_V": np.abs(block[p].astype(np.float64)),
-           "signal_strength_Vs": _segment_sums(np.abs(seg), off) / fs,
-           "energy_V2s": _segment_sums(seg * seg, off) / fs}
-    pre, pre_off = _concat(block, st, s) if k else (np.empty(0), np.zeros(1, np.int64))
+    sums = np.empty((k, fk.N_T))
+    counts = np.full((k, 2), -1, dtype=np.int64)
+    thr = np.nan if threshold_V is None else float(threshold_V)
+    fk.time_features(block, s, e, p, st, thr, sums, counts)
     pre_len = s - st
-    pre_sq = _segment_sums(pre**2, pre_off)
     with np.errstate(invalid="ignore", divide="ignore"):
-        out["noise_rms_V"] = np.where(pre_len > 0, np.sqrt(pre_sq / np.maximum(pre_len, 1)),
-                                      np.nan)
-    out["counts"] = np.full(k, -1, dtype=np.int64)
-    out["counts_to_peak"] = np.full(k, -1, dtype=np.int64)
-    if threshold_V is not None:
-        before = np.where(s > 0, block[np.maximum(s - 1, 0)].astype(np.float64), -np.inf)
-        out["counts"], out["counts_to_peak"] = _counts(seg, off, before, p - s, threshold_V)
-    return out
+        noise = np.where(pre_len > 0, np.sqrt(sums[:, fk.T_PRE] / np.maximum(pre_len, 1)),
+                         np.nan)
+    return {"amplitude_V": sums[:, fk.T_AMP], "signal_strength_Vs": sums[:, fk.T_ABS] / fs,
+            "energy_V2s": sums[:, fk.T_SQ] / fs, "noise_rms_V": noise,
+            "counts": counts[:, 0].copy(), "counts_to_peak": counts[:, 1].copy()}
 
 
 def _frame(windows: HitWindows, parts: list[dict[str, np.ndarray]], *, fs: float,
@@ -424,39 +413,17 @@ def _frame(windows: HitWindows, parts: list[dict[str, np.ndarray]], *, fs: float
     return pd.DataFrame(cols)
 
 
-def _counts(
-    seg: np.ndarray, off: np.ndarray, before: np.ndarray, peak: np.ndarray, threshold_V: float
-) -> tuple[np.ndarray, np.ndarray]:
-    """Positive crossings ``x[i-1] < thr ≤ x[i]`` in each hit, and up to its peak.
-
-    ``seg`` holds the hits' samples (float64, exact copies of the record's values)
-    concatenated at ``off``; ``before`` the sample before each trigger (``-inf`` at
-    the record start); ``peak`` the peak's offset from the trigger.
-    """
-    above = seg >= threshold_V  # float64 against the float64 threshold: exact
-    prev = np.empty_like(above)
-    prev[1:] = above[:-1]
-    prev[off[:-1]] = before >= threshold_V
-    cs = np.concatenate(([0], np.cumsum(above & ~prev)))
-    return cs[off[1:]] - cs[off[:-1]], cs[off[:-1] + peak + 1] - cs[off[:-1]]
-
-
-def _openae_time(seg: np.ndarray, off: np.ndarray, *, fs: float) -> dict[str, np.ndarray]:
+def _openae_time(block: np.ndarray, s: np.ndarray, e: np.ndarray, *, fs: float
+                 ) -> dict[str, np.ndarray]:
     """The OpenAE time-domain features of each hit (float64; definitions in OPENAE_COLUMNS)."""
-    n = np.diff(off)
-    a = np.abs(seg)
-    peak = np.maximum.reduceat(a, off[:-1]) if len(n) else np.empty(0)
-    sq = _segment_sums(seg * seg, off)
-    mean_abs = _segment_sums(a, off) / n
-    mean_sqrt = _segment_sums(np.sqrt(a), off) / n
-    d = seg - np.repeat(_segment_sums(seg, off) / n, n)
-    d2 = d * d
-    m2 = _segment_sums(d2, off) / n
-    m3 = _segment_sums(d2 * d, off) / n
-    m4 = _segment_sums(d2 * d2, off) / n
-    pos = seg >= 0
-    change = np.concatenate(([0], np.cumsum(pos[1:] != pos[:-1])))
-    zc = change[off[1:] - 1] - change[off[:-1]]  # sign changes inside each hit only
+    from aeproc.detection import _feature_kernels as fk
+
+    n = e - s + 1
+    o = np.empty((len(s), fk.N_O))
+    fk.openae_time(block, s, e, o)
+    peak, sq = o[:, fk.O_PEAK], o[:, fk.O_SQ]
+    mean_abs, mean_sqrt = o[:, fk.O_ABS] / n, o[:, fk.O_SQRT] / n
+    m2, m3, m4 = o[:, fk.O_M2] / n, o[:, fk.O_M3] / n, o[:, fk.O_M4] / n
     rms = np.sqrt(sq / n)
     with np.errstate(invalid="ignore", divide="ignore"):
         return {
@@ -469,25 +436,34 @@ def _openae_time(seg: np.ndarray, off: np.ndarray, *, fs: float) -> dict[str, np
             "openae_shape_factor": rms / mean_abs,
             "openae_skewness": np.where(n >= 3, m3 / m2**1.5, np.nan),
             "openae_kurtosis": np.where(n >= 4, m4 / m2**2, np.nan),
-            "openae_zero_crossing_rate_Hz": zc * fs / n,
+            "openae_zero_crossing_rate_Hz": o[:, fk.O_ZC] * fs / n,
         }
 
 
-def _taper(kind: str, m: int) -> np.ndarray:
-    if kind == "hamming":
-        return np.hamming(m)
-    if kind == "hann":
-        return np.hanning(m)
-    return np.ones(m)
+#: Taper samples kept between batches (hit lengths recur); started afresh above this.
+_TAPER_POOL_SAMPLES = 1 << 22
+#: Samples of one FFT call (rows × length): a buffer that stays in the CPU cache.
+_FFT_CALL_SAMPLES = 1 << 18
 
 
 class _Spectral:
-    """Spectral features of concatenated segments (batched FFTs by length)."""
+    """Spectral features of the hits of a batch: per FFT length, the tapered rows filled
+    into a reused buffer (compiled), one batched ``scipy.fft.rfft`` per buffer (``workers``:
+    scipy's default, set with ``scipy.fft.set_workers``) and compiled per-row sums.
+
+    Every row is a hit's own spectrum (pocketfft transforms rows independently) and every
+    sum is over that row alone, in bin order, so a hit's features do not depend on the
+    other hits in its batch.
+    """
 
     def __init__(self, *, fs: float, bands: tuple[tuple[float, float], ...],
                  conv: SpectrumConvention, openae: bool, rolloff: float) -> None:
         self.fs, self.bands, self.conv, self.openae, self.rolloff = (
             fs, bands, conv, openae, rolloff)
+        self._pool, self._pool_n = np.empty(0), 0  # tapers, one after the other
+        self._taper_at: dict[int, int] = {}  # length → offset in the pool
+        self._bufs: dict[int, np.ndarray] = {}
+        self._grids: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
 
     def columns(self) -> list[str]:
         """Column names, in catalog order (OpenAE: the standard's order, partial powers last)."""
@@ -497,79 +473,143 @@ class _Spectral:
             names += [*OPENAE_COLUMNS, *(band_column(lo, hi, "openae_") for lo, hi in self.bands)]
         return names
 
-    def __call__(self, seg: np.ndarray, off: np.ndarray) -> dict[str, np.ndarray]:
-        k = len(off) - 1
-        lengths = np.diff(off)
+    def __call__(self, block: np.ndarray, a: np.ndarray, lengths: np.ndarray
+                 ) -> dict[str, np.ndarray]:
+        """Features of the spectra of ``block[a[k]:a[k] + lengths[k]]`` (at most ``nfft``)."""
+        k = len(a)
         nfft = self.conv.nfft
         n_use = lengths if nfft is None else np.minimum(lengths, nfft)
         sizes = (np.full(k, int(nfft)) if nfft is not None
                  else (1 << np.ceil(np.log2(np.maximum(lengths, 1))).astype(np.int64)))
-        out: dict[str, np.ndarray] = {}
+        out = {name: np.empty(k) for name in self.columns()}
         for size in np.unique(sizes).tolist():
             rows = np.flatnonzero(sizes == size)
-            buf = np.zeros((len(rows), size))
-            for r, h in enumerate(rows.tolist()):
-                m = int(n_use[h])
-                buf[r, :m] = seg[off[h] : off[h] + m] * _taper(self.conv.window, m)
-            X = np.fft.rfft(buf, axis=1)
-            for name, v in self._group(X, size).items():
-                out.setdefault(name, np.empty(k))[rows] = v
+            step = max(1, _FFT_CALL_SAMPLES // size)
+            for r0 in range(0, len(rows), step):
+                sel = rows[r0 : r0 + step]
+                for name, v in self._group(block, a[sel], n_use[sel], size).items():
+                    out[name][sel] = v
         return out
 
-    def _group(self, X: np.ndarray, size: int) -> dict[str, np.ndarray]:
-        """Features of spectra ``X`` (rows) of one FFT length."""
+    def _taper_rows(self, m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The pool of tapers and each row's offset in it (-1: boxcar).
+
+        The pool keeps every length seen (hit lengths recur from batch to batch), grown by
+        the new lengths only and started afresh past ``_TAPER_POOL_SAMPLES``.
+        """
+        if self.conv.window == "boxcar":
+            return np.empty(0), np.full(len(m), -1, dtype=np.int64)
+        uniq, inv = np.unique(m, return_inverse=True)
+        new = [n for n in uniq.tolist() if n not in self._taper_at]
+        if new:
+            need = self._pool_n + sum(new)
+            if need > max(_TAPER_POOL_SAMPLES, sum(uniq.tolist())):
+                self._taper_at.clear()
+                self._pool_n, new = 0, uniq.tolist()
+                need = sum(new)
+            if need > len(self._pool):
+                grown = np.empty(max(need, 2 * len(self._pool)))
+                grown[: self._pool_n] = self._pool[: self._pool_n]
+                self._pool = grown
+            block = _tapers(self.conv.window, new)
+            self._pool[self._pool_n : self._pool_n + len(block)] = block
+            for n, o in zip(new, np.cumsum([0, *new[:-1]]).tolist(), strict=True):
+                self._taper_at[n] = self._pool_n + o
+            self._pool_n += len(block)
+        at = np.array([self._taper_at[n] for n in uniq.tolist()], dtype=np.int64)
+        return self._pool, at[inv.reshape(-1)]
+
+    def _grid(self, size: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Frequencies of an rFFT of ``size`` and the bins ``[first, last + 1)`` of each band
+        (the band ending at Nyquist includes it) and of each OpenAE band."""
+        if size in self._grids:
+            return self._grids[size]
         fs = self.fs
-        P = np.abs(X) ** 2
         f = np.fft.rfftfreq(size, d=1.0 / fs)
-        total = P.sum(axis=1)
-        W = P if self.conv.weighting == "power" else np.abs(X)
+        nyquist_bin = size // 2 if size % 2 == 0 else -1
+        idx = np.arange(len(f))
+        bands = np.zeros((len(self.bands), 2), dtype=np.int64)
+        for j, (lo, hi) in enumerate(self.bands):
+            sel = np.flatnonzero((f >= lo * 1e3) & ((f < hi * 1e3) | (
+                (idx == nyquist_bin) & (hi * 1e3 >= fs / 2 * (1 - 1e-12)))))
+            if len(sel):  # contiguous: f increases
+                bands[j] = sel[0], sel[-1] + 1
+        nb, nyq = len(f), fs / 2
+        oa = np.array([[int(np.floor((nb - 1) * min(v * 1e3, nyq) / nyq + 0.5)) for v in (lo, hi)]
+                       for lo, hi in self.bands], dtype=np.int64).reshape(-1, 2)
+        oa = np.clip(oa, 0, nb)
+        oa[:, 1] = np.maximum(oa[:, 1], oa[:, 0])  # the standard's bins: round(f / Δf), [lo, hi)
+        self._grids[size] = (f, bands, oa)
+        return self._grids[size]
+
+    def _group(self, block: np.ndarray, a: np.ndarray, m: np.ndarray, size: int
+               ) -> dict[str, np.ndarray]:
+        """Features of the rows ``block[a:a + m]`` of one FFT length (one rFFT call)."""
+        import scipy.fft
+
+        from aeproc.detection import _feature_kernels as fk
+
+        k = len(a)
+        buf = self._bufs.get(size)
+        if buf is None or buf.shape[0] < k:
+            buf = self._bufs[size] = np.empty((max(k, 1), size))
+        taper, t_off = self._taper_rows(m)
+        fk.fill_rows(block, a, m, taper, t_off, buf)
+        X = scipy.fft.rfft(buf[:k], axis=1, overwrite_x=True)
+        f, bands, oa = self._grid(size)
+        res = np.empty((k, fk.N_S + len(bands) + (len(oa) if self.openae else 0)))
+        fk.spectral_rows(X, f, bands, oa if self.openae else oa[:0],
+                         self.conv.weighting == "magnitude", self.conv.centroid == "median",
+                         self.openae, float(self.rolloff), res)
+        total = res[:, fk.S_TOTAL]
         out: dict[str, np.ndarray] = {}
         with np.errstate(invalid="ignore", divide="ignore"):
-            out["peak_frequency_Hz"] = f[np.argmax(P, axis=1)]
-            if self.conv.centroid == "mean":
-                out["centroid_frequency_Hz"] = (W @ f) / W.sum(axis=1)
-            else:  # first bin where the cumulated weight reaches half of the total
-                cw = np.cumsum(W, axis=1)
-                out["centroid_frequency_Hz"] = f[np.argmax(cw >= 0.5 * cw[:, -1:], axis=1)]
-            nyquist_bin = size // 2 if size % 2 == 0 else -1
-            idx = np.arange(len(f))
-            for lo, hi in self.bands:
-                sel = (f >= lo * 1e3) & ((f < hi * 1e3) | (
-                    (idx == nyquist_bin) & (hi * 1e3 >= fs / 2 * (1 - 1e-12))))
-                out[band_column(lo, hi)] = P[:, sel].sum(axis=1) / total
+            out["peak_frequency_Hz"] = res[:, fk.S_PEAK]
+            out["centroid_frequency_Hz"] = res[:, fk.S_CENT]
+            for j, (lo, hi) in enumerate(self.bands):
+                out[band_column(lo, hi)] = res[:, fk.N_S + j] / total
             if self.openae:
-                out.update(self._openae(P, f, total))
+                out.update(self._openae(res, len(f), total))
         return out
 
-    def _openae(self, P: np.ndarray, f: np.ndarray, total: np.ndarray) -> dict[str, np.ndarray]:
-        """OpenAE spectral features of power spectra ``P`` (rows) at frequencies ``f``."""
-        nb = P.shape[1]
-        c = (P @ f) / total
-        d = f[None, :] - c[:, None]
-        d2 = d * d
-        m2 = (P * d2).sum(axis=1) / total
-        m3 = (P * d2 * d).sum(axis=1) / total
-        m4 = (P * d2 * d2).sum(axis=1) / total
-        p = P / total[:, None]
-        ent = -np.where(p > 0, p * np.log(np.where(p > 0, p, 1.0)), 0.0).sum(axis=1)
-        acc = np.cumsum(P, axis=1)
-        k_roll = (acc <= self.rolloff * acc[:, -1:]).sum(axis=1)  # first bin above it
+    def _openae(self, res: np.ndarray, nb: int, total: np.ndarray) -> dict[str, np.ndarray]:
+        """OpenAE spectral features from the per-row sums of ``spectral_rows``."""
+        from aeproc.detection import _feature_kernels as fk
+
+        m2, m3, m4 = (res[:, c] / total for c in (fk.S_M2, fk.S_M3, fk.S_M4))
         out = {
-            "openae_spectral_centroid_Hz": c,
+            "openae_spectral_centroid_Hz": res[:, fk.S_OC],
             "openae_spectral_variance_Hz2": m2,
             "openae_spectral_skewness": m3 / m2**1.5,
             "openae_spectral_kurtosis": m4 / m2**2,
-            "openae_spectral_entropy": ent / np.log(nb) if nb > 1 else np.zeros(len(P)),
-            "openae_spectral_flatness": np.exp(np.log(P).mean(axis=1)) / P.mean(axis=1),
-            "openae_spectral_rolloff_Hz": k_roll * (self.fs / (2 * max(nb - 1, 1))),
-            "openae_spectral_peak_frequency_Hz": f[np.argmax(P, axis=1)],
+            "openae_spectral_entropy": (res[:, fk.S_ENT] / np.log(nb) if nb > 1
+                                        else np.zeros(len(res))),
+            "openae_spectral_flatness": np.exp(res[:, fk.S_LOGSUM] / nb) / (total / nb),
+            "openae_spectral_rolloff_Hz": res[:, fk.S_ROLL] * (self.fs / (2 * max(nb - 1, 1))),
+            "openae_spectral_peak_frequency_Hz": res[:, fk.S_PEAK],
         }
         if nb <= 1:  # a one-bin spectrum has no frequency axis: the standard's NaN
             for name in ("centroid_Hz", "variance_Hz2", "skewness", "kurtosis", "rolloff_Hz",
                          "peak_frequency_Hz"):
-                out[f"openae_spectral_{name}"] = np.full(len(P), np.nan)
-        nyq = self.fs / 2
-        for lo, hi in self.bands:  # the standard's bins: round(f / Δf), [lo, hi)
-            b = [int(np.floor((nb - 1) * min(v * 1e3, nyq) / nyq + 0.5)) for v in (lo, hi)]
-            out[band_column(lo, hi, "openae_")] = P[:, b[0]:b[1]].sum(axis=1) / total
+                out[f"openae_spectral_{name}"] = np.full(len(res), np.nan)
+        nb_bands = len(self.bands)
+        for j, (lo, hi) in enumerate(self.bands):
+            out[band_column(lo, hi, "openae_")] = res[:, fk.N_S + nb_bands + j] / total
         return out
+
+
+def _tapers(kind: str, lengths: list[int]) -> np.ndarray:
+    """``numpy.hamming(m)`` (or ``hanning``) of every length ``m``, one after the other.
+
+    The expression is NumPy's own (``c0 + c1·cos(π·n / (m - 1))``, ``n = 1 - m, 3 - m,
+    …, m - 1``), evaluated elementwise on the concatenated ``n``, so each taper equals
+    NumPy's bit for bit (tested), without one call per length.
+    """
+    c0, c1 = (0.54, 0.46) if kind == "hamming" else (0.5, 0.5)
+    m = np.asarray(lengths, dtype=np.int64)
+    n = np.arange(int(m.sum()), dtype=np.float64) - np.repeat(np.cumsum(m) - m, m)
+    n = 2.0 * n + np.repeat(1.0 - m, m)  # arange(1 - m, m, 2) of each length
+    with np.errstate(invalid="ignore", divide="ignore"):
+        v = c0 + c1 * np.cos(np.pi * n / np.repeat((m - 1).astype(np.float64), m))
+    v[np.repeat(m == 1, m)] = 1.0  # numpy: ones(1)
+    return v

@@ -332,3 +332,40 @@ def test_sensor_band_of_an_experiment_channel_sets_the_default_bands(tmp_path):
             {"file": "hf.npy", "role": "hf", "band_Hz": [80e3, 30e3]}]})
     with pytest.raises(AeprocError, match="lies above the Nyquist"):
         default_bands(100e3, (60, 80))
+
+
+def test_time_sums_are_the_sequential_sums_of_the_hit_bit_for_bit(rng):
+    """The compiled pass sums each hit's own samples in order: a plain Python loop over the
+    float32 samples widened to float64 gives the same bits (same operations, same order)."""
+    fs, thr = 1e6, 0.1
+    x = _signal(rng).astype(np.float32)
+    w = threshold_hits(x, fs=fs, threshold_V=thr, hdt_s=40e-6, pretrigger_s=50e-6)
+    df = hit_features(x, w, fs=fs, threshold_V=thr)
+    for k, (s, e) in enumerate(zip(w.trigger.tolist(), w.end.tolist(), strict=True)):
+        sa = sq = 0.0
+        for v in x[s : e + 1].tolist():  # Python floats: float64 values of the samples
+            sa += abs(v)
+            sq += v * v
+        assert df.signal_strength_Vs[k] == sa / fs
+        assert df.energy_V2s[k] == sq / fs
+
+
+def test_windows_out_of_order_and_beyond_the_record():
+    """A later hit whose pretrigger reaches before an earlier hit's still reads its own samples;
+    a window past the record's end is an error naming the record and its length."""
+    x = np.r_[np.full(100, 0.5), np.zeros(100), np.full(100, 2.0)]
+    w = HitWindows(start=[150, 0], trigger=[160, 200], peak=[160, 200], end=[170, 299])
+    r = hit_features(x, w, fs=1.0, threshold_V=1.0, batch_samples=50)
+    assert r.noise_rms_V.tolist() == [0.0, np.sqrt((100 * 0.25 + 100 * 0.0) / 200)]
+    assert r.energy_V2s.tolist() == [0.0, 400.0]  # 100 samples of 2² (exact in binary)
+    with pytest.raises(AeprocError, match=r"hit windows of rec must lie within its 300 samples"):
+        hit_features(x, HitWindows(start=[250], trigger=[250], peak=[250], end=[300]), fs=1.0,
+                     threshold_V=1.0, name="rec")
+
+
+def test_big_endian_samples_give_the_native_result(rng):
+    x = _signal(rng).astype(np.float32)
+    w = threshold_hits(x, fs=1e6, threshold_V=0.1, hdt_s=40e-6)
+    a = hit_features(x, w, fs=1e6, threshold_V=0.1, openae=True)
+    b = hit_features(x.astype(">f4"), w, fs=1e6, threshold_V=0.1, openae=True)
+    np.testing.assert_array_equal(a.to_numpy(), b.to_numpy())  # the same values: same bits
