@@ -139,7 +139,7 @@ def main(quick: bool = False, minutes: list[float] | None = None,
     """
     lengths = minutes or ([1.0, 2.0] if quick else [5.0, 20.0, 60.0])
     tmp = Path(tempfile.mkdtemp(prefix="aeproc-bench-stream-"))
-    rows, lazy_rss, lazy_tp = [], [], []
+    rows, lazy_rss, lazy_tp, lazy_hits = [], [], [], []
     try:
         for i, m in enumerate(lengths):
             need = m * 60 * (FS_HF + FS_LF + FS_FORCE) * 4 * 1.1
@@ -155,12 +155,17 @@ def main(quick: bool = False, minutes: list[float] | None = None,
                 if not eager_path:
                     lazy_rss.append(r["rss_MB"])
                     lazy_tp.append(tp)
+                    lazy_hits.append(r["hits"])
                 rows.append(f"| {m:g} | {'eager' if eager_path else 'lazy'} | {r['rss_MB']:.0f} | "
                             f"{r['wall_s']:.1f} | {tp:.2f} | {r['hits']} |")
+                print(rows[-1], flush=True)  # each row as it is measured (long runs)
             rec.unlink()
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     spread = (max(lazy_rss) / min(lazy_rss) - 1) * 100 if lazy_rss else float("nan")
+    # the memory each further hit costs: the slope between the shortest and longest record
+    per_hit_kB = ((lazy_rss[-1] - lazy_rss[0]) * 1024 / (lazy_hits[-1] - lazy_hits[0])
+                  if len(lazy_rss) > 1 and lazy_hits[-1] != lazy_hits[0] else float("nan"))
     tp_spread = (max(lazy_tp) / min(lazy_tp) - 1) * 100 if lazy_tp else float("nan")
     text = "\n".join([
         "## streaming: `aeproc detect` on long records (`benchmarks/bench_streaming.py`)",
@@ -170,15 +175,17 @@ def main(quick: bool = False, minutes: list[float] | None = None,
         " start-up and reading included; peak RSS = the process's VmHWM. `eager` = the"
         " previous whole-record read (`read_stream(lazy=False)`), run at the first length only"
         " (it needs the record in memory: ~4 bytes per AE sample and more). The catalog is"
-        " written in parts as detection proceeds (`detect_to_file`, atomic); per hit only"
-        " the windows, onsets and tail columns stay in memory until the end.",
+        " measured and written a superblock (2^24 samples) at a time (`detect_to_file`,"
+        " atomic): windows, onsets, tails, features and rows of one superblock in memory,"
+        " one byte per hit (the returned `trace_id` codes) kept to the end.",
         "",
         "| minutes | path | peak RSS (MB) | wall (s) | MS/s (AE) | hits |",
         "|---:|---|---:|---:|---:|---:|",
         *rows,
         "",
         f"Lazy path: peak RSS spread across lengths {spread:.1f} % (goal ≤ 10 %, ≤ 600 MB);"
-        f" throughput spread {tp_spread:.1f} %.",
+        f" throughput spread {tp_spread:.1f} %; peak RSS per further hit"
+        f" {per_hit_kB:+.4f} kB (slope from the shortest to the longest record).",
         "",
         "Recommendation: keep long records in uncompressed HDF5 (or 1-D `.npy`): they are"
         " mapped, not read; convert MiniSEED/TDMS once with `aeproc.io.write(..., 'rec.h5')`.",

@@ -5,8 +5,10 @@ same columns and dtypes) and writes them as they come: CSV lines appended (the S
 the bytes computed on the way, the sidecar written at the end), Parquet row groups
 (``pyarrow.parquet.ParquetWriter``), HDF5 resizable datasets. Everything goes to the
 temporary file of :func:`aeproc.core._util.atomic_path`, renamed into place only when the
-last part is in and the row count matches the one declared at the start: a run killed or
-failing half-way leaves the old file (or none), never a partial catalog. The file then
+last part is in and the row count matches the one declared at the start (or, with
+``n_rows=None``, the count is taken when the last part is in: a Parquet file, whose schema
+holds the count, is then written from a spool of its row groups at the end): a run killed
+or failing half-way leaves the old file (or none), never a partial catalog. The file then
 loads (:func:`aeproc.detection.catalog.load`) to the same frame the whole-frame ``save`` of
 the concatenated parts gives: rows, order, columns, dtypes and attrs.
 """
@@ -38,8 +40,9 @@ class CatalogWriter:
     ----------
     path : path
         The catalog file; the extension gives the format unless ``format`` is given.
-    n_rows : int
-        The rows the parts will hold in all (recorded in the file before the rows are).
+    n_rows : int or None
+        The rows the parts will hold in all (recorded in the file before the rows are);
+        ``None``: not known in advance, the rows written.
     attrs : dict
         The catalog's ``df.attrs`` (JSON-serialisable).
     format : {'parquet', 'csv', 'hdf5'}, optional
@@ -57,13 +60,13 @@ class CatalogWriter:
     ([1, 2, 3], {'a': 1})
     """
 
-    def __init__(self, path: str | Path, *, n_rows: int, attrs: dict[str, Any],
+    def __init__(self, path: str | Path, *, n_rows: int | None, attrs: dict[str, Any],
                  format: str | None = None) -> None:
         from aeproc.detection.catalog import _kind
 
         self.path = Path(path)
         self.kind = _kind(self.path, format)
-        self.n_rows = int(n_rows)
+        self.n_rows = None if n_rows is None else int(n_rows)
         self.attrs = attrs
         self.written = 0
         self.meta: dict[str, Any] | None = None
@@ -71,6 +74,7 @@ class CatalogWriter:
         self._tmp: Path | None = None
         self._fh: Any = None
         self._sha: Any = None
+        self._spool: Path | None = None  # Parquet row groups before the count is known
 
     def __enter__(self) -> CatalogWriter:
         self._tmp = self._stack.enter_context(atomic_path(self.path))
@@ -89,9 +93,10 @@ class CatalogWriter:
         elif (meta["columns"], meta["dtypes"]) != (self.meta["columns"], self.meta["dtypes"]):
             raise AeprocError(f"catalog part for {str(self.path)!r} has columns/dtypes "
                               f"{meta['dtypes']}, the first part {self.meta['dtypes']}")
-        if self.written + len(df) > self.n_rows:
+        if self.n_rows is not None and self.written + len(df) > self.n_rows:
             raise AeprocError(f"catalog {str(self.path)!r}: more rows than the {self.n_rows} "
                               "declared")
+        df.attrs = {}  # pandas copies attrs on every column access: none past the checks
         {"csv": self._csv, "parquet": self._parquet, "hdf5": self._hdf5}[self.kind](df)
         self.written += len(df)
 
@@ -102,7 +107,7 @@ class CatalogWriter:
                 if self.meta is None:
                     raise AeprocError(f"catalog {str(self.path)!r}: no part was written "
                                       "(a catalog with no rows is written as one empty part)")
-                if self.written != self.n_rows:
+                if self.n_rows is not None and self.written != self.n_rows:
                     raise AeprocError(f"catalog {str(self.path)!r}: {self.written} rows "
                                       f"written, {self.n_rows} declared")
                 self._close()
@@ -128,7 +133,10 @@ class CatalogWriter:
             pa, pq = _pyarrow()
             table = pa.Table.from_pandas(df, preserve_index=False)
             self._schema = _parquet_schema(table, self.meta)
-            self._fh = pq.ParquetWriter(self._tmp, self._schema, write_page_checksum=True)
+            target = self._tmp
+            if self.n_rows is None:  # the schema holds the count: row groups spooled first
+                target = self._spool = _spool_path(self.path)
+            self._fh = pq.ParquetWriter(target, self._schema, write_page_checksum=True)
         else:
             self._open_hdf5(df)
 
@@ -146,7 +154,7 @@ class CatalogWriter:
                 dt: Any = col.to_numpy().dtype
             else:
                 dt = h5py.string_dtype("utf-8")
-            chunks = (_H5_CHUNK_ROWS,) if self.n_rows else None
+            chunks = (_H5_CHUNK_ROWS,) if self.n_rows is None or self.n_rows else None
             ds = g.create_dataset(str(c), shape=(0,), maxshape=(None,), dtype=dt,
                                   chunks=chunks)
             unit, desc = describe(str(c))
@@ -164,7 +172,7 @@ class CatalogWriter:
         from aeproc.detection.catalog import _pyarrow
 
         pa, _ = _pyarrow()
-        if len(df) or self.n_rows == 0:
+        if len(df) or not self.n_rows:
             table = pa.Table.from_pandas(df, preserve_index=False)
             self._fh.write_table(table.cast(self._schema))
 
@@ -180,6 +188,8 @@ class CatalogWriter:
 
     def _close(self) -> None:
         assert self.meta is not None
+        if self.n_rows is None:
+            self.meta["n_rows"] = self.written
         if self.kind == "csv":
             from aeproc.detection.catalog import _write_sidecar
 
@@ -187,6 +197,8 @@ class CatalogWriter:
             _write_sidecar(self.path, self.meta, self._sha.hexdigest())
         elif self.kind == "parquet":
             self._fh.close()
+            if self._spool is not None:
+                self._unspool()
         else:
             g = self._group
             for k in ("columns", "dtypes", "attrs"):
@@ -196,9 +208,41 @@ class CatalogWriter:
             self._fh.close()
         self._fh = None
 
+    def _unspool(self) -> None:
+        """Copy the spooled row groups into the file, under the schema with the count."""
+        from aeproc.detection.catalog import _PARQUET_KEY, _pyarrow
+
+        assert self._spool is not None
+        assert self.meta is not None
+        _, pq = _pyarrow()
+        meta = {**(self._schema.metadata or {}), _PARQUET_KEY: json.dumps(self.meta)}
+        schema = self._schema.with_metadata(meta)
+        src = pq.ParquetFile(self._spool)
+        with pq.ParquetWriter(self._tmp, schema, write_page_checksum=True) as out:
+            for i in range(src.num_row_groups):  # one row group in memory at a time
+                out.write_table(src.read_row_group(i).cast(schema))
+        src.close()
+        self._spool.unlink()
+        self._spool = None
+
     def _abort(self) -> None:
         if self._fh is not None:
             with contextlib.suppress(Exception):
                 self._fh.close()
             self._fh = None
+        if self._spool is not None:
+            self._spool.unlink(missing_ok=True)
+            self._spool = None
+
+
+def _spool_path(final: Path) -> Path:
+    """A temporary file beside ``final``, named as :func:`atomic_path`'s temporaries (so the
+    next write of ``final`` removes it if this process dies)."""
+    import os
+    import tempfile
+
+    fd, name = tempfile.mkstemp(prefix=f".{final.name}.{os.getpid()}-", suffix=".tmp",
+                                dir=final.parent)
+    os.close(fd)
+    return Path(name)
 

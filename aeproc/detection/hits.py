@@ -36,6 +36,7 @@ whole-record results are identical by construction.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Any
 
@@ -197,7 +198,11 @@ def _exact_threshold(threshold_V: float, dtype: np.dtype) -> Any:
 
 
 class _HitGrouper:
-    """Group crossing indices into hits (HDT, HLT, max duration), block by block."""
+    """Group crossing indices into hits (HDT, HLT, max duration), block by block.
+
+    The closed hits are kept as one pair of int64 arrays per block (16 bytes a hit) until
+    :meth:`take` hands them out, so a caller that takes them block by block holds none.
+    """
 
     def __init__(self, n_hdt: int, n_hlt: int, n_max: int | None) -> None:
         self.n_hdt = n_hdt
@@ -205,17 +210,34 @@ class _HitGrouper:
         self.n_max = n_max
         self.dead_until = -(1 << 62)  # first sample at which a new hit may trigger
         self.open: tuple[int, int] | None = None  # (trigger, last crossing) of an open hit
-        self.triggers: list[int] = []
-        self.ends: list[int] = []
+        self._blocks: list[tuple[np.ndarray, np.ndarray]] = []  # closed (triggers, ends)
+        self._new: list[tuple[int, int]] = []  # hits closed by the current feed
 
     def _close(self, s: int, e: int) -> None:
         close = e + self.n_hdt + 1
         if self.n_max is not None:
             close = min(close, s + self.n_max)
-        self.triggers.append(s)
-        self.ends.append(e)
+        self._new.append((s, e))
         self.dead_until = close + self.n_hlt
         self.open = None
+
+    def _flush(self) -> None:
+        """The hits closed by the last feed, as one block of arrays."""
+        if self._new:
+            a = np.asarray(self._new, dtype=_I64).reshape(-1, 2)
+            self._blocks.append((a[:, 0].copy(), a[:, 1].copy()))
+            self._new = []
+
+    def take(self) -> tuple[np.ndarray, np.ndarray]:
+        """Triggers and ends of the hits closed since the last call (and forget them)."""
+        self._flush()
+        if not self._blocks:
+            e = np.empty(0, dtype=_I64)
+            return e, e.copy()
+        trig = np.concatenate([b[0] for b in self._blocks])
+        end = np.concatenate([b[1] for b in self._blocks])
+        self._blocks = []
+        return trig, end
 
     def feed(self, c: np.ndarray, seen: int) -> None:
         """Add sorted crossings ``c`` (after all earlier ones); samples < ``seen`` are known."""
@@ -228,6 +250,7 @@ class _HitGrouper:
                 i = int(np.searchsorted(c, self.dead_until, side="left")) if i < n else n
                 i = max(i, 0)
                 if i >= n:
+                    self._flush()
                     return
                 s = int(c[i])
                 self.open = (s, s)
@@ -250,12 +273,14 @@ class _HitGrouper:
             if i < n or close <= seen:
                 self._close(s, e)
                 continue
+            self._flush()
             return
 
     def finish(self) -> None:
         """Close an open hit at the end of the record (or segment)."""
         if self.open is not None:
             self._close(*self.open)
+        self._flush()
 
 
 def peak_index(abs_hit: np.ndarray, n_pdt: int | None) -> int:
@@ -341,6 +366,30 @@ def threshold_hits(
     >>> w.trigger.tolist(), w.peak.tolist(), w.end.tolist()
     ([10, 30], [12, 30], [12, 30])
     """
+    steps = iter_threshold_hits(x, definition, fs=fs, gain_dB=gain_dB,
+                                chunk_samples=chunk_samples, progress=progress, name=name,
+                                threshold_track=threshold_track, **options)
+    return HitWindows.concat([w for _, w in steps])
+
+
+def iter_threshold_hits(
+    x: Any,
+    definition: HitDefinition | None = None,
+    *,
+    fs: float,
+    gain_dB: float = 0.0,
+    chunk_samples: int | None = DEFAULT_CHUNK_SAMPLES,
+    progress: bool = False,
+    name: str = "x",
+    threshold_track: tuple[Any, Any] | None = None,
+    **options: Any,
+) -> Iterator[tuple[int, HitWindows]]:
+    """:func:`threshold_hits` block by block: yield ``(hi, windows)`` after each block.
+
+    ``windows`` are the hits closed once samples ``< hi`` are known (the last yield, at
+    ``hi = len(x)``, closes the hit still open); concatenated they are
+    :func:`threshold_hits`' result exactly. Parameters as :func:`threshold_hits`.
+    """
     d = (HitDefinition() if definition is None else definition).with_options(**options)
     fs = check_fs(fs)
     n = source_length(x, name=name)
@@ -355,6 +404,11 @@ def threshold_hits(
     n_max = seconds_to_samples("max_duration_s", d.max_duration_s, fs, minimum=1)
     n_pre = seconds_to_samples("pretrigger_s", d.pretrigger_s, fs)
 
+    def windows(trigger: np.ndarray, end: np.ndarray) -> HitWindows:
+        peak = find_peaks(x, trigger, end, n_pdt=n_pdt)
+        return HitWindows(start=np.maximum(trigger - n_pre, 0), trigger=trigger, peak=peak,
+                          end=end)
+
     grouper = _HitGrouper(n_hdt, n_hlt, n_max)
     bar = progress_bar(n, progress=progress, desc=f"threshold {name}")
     try:
@@ -362,15 +416,12 @@ def threshold_hits(
             block = read_block(x, lo, hi, name=name)
             grouper.feed(_crossings(block, lo, edges, levels), hi)
             bar.update(hi - lo)
+            if hi < n:
+                yield hi, windows(*grouper.take())
     finally:
         bar.close()
     grouper.finish()
-
-    trigger = np.asarray(grouper.triggers, dtype=_I64)
-    end = np.asarray(grouper.ends, dtype=_I64)
-    peak = find_peaks(x, trigger, end, n_pdt=n_pdt)
-    start = np.maximum(trigger - n_pre, 0)
-    return HitWindows(start=start, trigger=trigger, peak=peak, end=end)
+    yield n, windows(*grouper.take())
 
 
 def _check_track(track: tuple[Any, Any], n: int, name: str) -> tuple[np.ndarray, np.ndarray]:

@@ -274,7 +274,7 @@ def _finish(k: int, ints: np.ndarray, sums: np.ndarray, mv: np.ndarray, tbuf: np
 
 def tail_energies(x: Any, windows: HitWindows, *, fs: float, sigma: float | np.ndarray,
                   onset: np.ndarray, merge: bool = False, n_pdt: int | None = None,
-                  name: str = "x") -> TailResult:
+                  name: str = "x", prev_end: int = -1) -> TailResult:
     """Tail-complete energies of every hit, and the envelope end rule (module docstring).
 
     Parameters
@@ -295,6 +295,12 @@ def tail_energies(x: Any, windows: HitWindows, *, fs: float, sigma: float | np.n
         Peak definition time in samples, for the peaks of joined hits.
     name : str
         Record name for error messages.
+    prev_end : int
+        Last crossing of the hit before ``windows[0]`` (-1: none), when ``windows`` are a
+        run of a record's hits: the first hit's window starts after it, as in the call on
+        all hits. The last hit's analysis then runs up to the record's end (not the next
+        hit's window), and a joined group may still grow: a caller measuring a record a
+        run at a time keeps the last group (:attr:`TailResult.kept`) for the next run.
 
     Returns
     -------
@@ -314,7 +320,8 @@ def tail_energies(x: Any, windows: HitWindows, *, fs: float, sigma: float | np.n
     """
     n_hits = len(windows)
     sig, w, n_tail, n, (trig, peak, end), a = _setup(x, windows, fs=fs, sigma=sigma,
-                                                     onset=onset, name=name)
+                                                     onset=onset, name=name,
+                                                     prev_end=prev_end)
     kw = {"w": w, "n_tail": n_tail, "name": name}
     # every hit analysed at once up to the next hit; again, alone, when a tail joins it
     first = _analyse_many(x, a, peak, end, np.r_[a[1:], n], sig, **kw)
@@ -354,7 +361,8 @@ def _take(hits: _Hits, n: int) -> _Hits:
 
 
 def _setup(x: Any, windows: HitWindows, *, fs: float, sigma: Any, onset: np.ndarray,
-           name: str) -> tuple[np.ndarray, int, int, int, tuple[np.ndarray, ...], np.ndarray]:
+           name: str, prev_end: int = -1
+           ) -> tuple[np.ndarray, int, int, int, tuple[np.ndarray, ...], np.ndarray]:
     """Checked per-hit sigmas, W, the longest tail, the record length, copies of the
     trigger, peak and end arrays, and each hit's window start ``a``."""
     n_hits = len(windows)
@@ -365,8 +373,8 @@ def _setup(x: Any, windows: HitWindows, *, fs: float, sigma: Any, onset: np.ndar
     n_tail = max(w, round(TAIL_MAX_S * fs))
     n = source_length(x, name=name)
     trig, peak, end = (windows.trigger.copy(), windows.peak.copy(), windows.end.copy())
-    prev_end = np.r_[-1, end[:-1]]
-    a = np.minimum(np.maximum(np.maximum(np.asarray(onset) - w, prev_end + 1), 0), trig)
+    before = np.r_[np.int64(prev_end), end[:-1]]
+    a = np.minimum(np.maximum(np.maximum(np.asarray(onset) - w, before + 1), 0), trig)
     return sig, w, n_tail, n, (trig, peak, end), a
 
 

@@ -190,3 +190,194 @@ def test_streamed_trace_with_a_gap(tmp_path):
     save(ref, tmp_path / "ref.h5")
     detect_to_file(tr, output=tmp_path / "cat.h5", part_rows=2, **KW)
     _same(load(tmp_path / "cat.h5"), load(tmp_path / "ref.h5"))
+
+
+# --- superblocks: a segment processed end to end a few thousand samples at a time --------
+
+SB = 1 << 12  # a tiny superblock (the default is 2**24): many edges in a 60 000-sample trace
+SB_KW = {**KW, "chunk_samples": 1 << 10}
+
+
+@pytest.fixture
+def tiny_superblocks(monkeypatch):
+    from aeproc.detection import _streaming
+
+    monkeypatch.setattr(_streaming, "SUPERBLOCK_SAMPLES", SB)
+
+
+def _ringing(seed: int, *, channel: str = "HF3", rise: float = 0.0) -> Trace:
+    """Bursts of 4000 samples (decay 800 samples, rise ``rise`` samples) that re-cross a
+    5 mV threshold after 10 µs gaps: the envelope end rule joins their tails, across the
+    superblocks' edges."""
+    rng = np.random.default_rng(seed)
+    x = rng.normal(0, 1e-3, 60_000)
+    k = np.arange(4000)
+    shape = np.sin(2 * np.pi * 0.15 * k) * np.exp(-k / 800.0)
+    if rise:
+        shape *= 1 - np.exp(-k / rise)
+    for s in [2000, 15_000, 30_000, 45_000]:
+        x[s:s + len(k)] += 0.2 * shape
+    return Trace(x.astype(np.float32), header={
+        "sampling_rate": FS, "starttime": UTCDateTime(2024, 1, 1), "station": "S1",
+        "channel": channel})
+
+
+RING_KW = {"threshold_V": 0.005, "hdt_s": 1e-5, "chunk_samples": 1 << 10}
+
+
+def _straddles(cat: pd.DataFrame, step: int) -> int:
+    """How many superblock edges (multiples of ``step``) lie inside a hit's window."""
+    edges = np.arange(1, int(cat.end_sample.max()) // step + 1) * step
+    return sum(bool(((cat.start_sample < e) & (cat.tail_end_sample > e)).any()) for e in edges)
+
+
+@pytest.mark.parametrize("ext", FORMATS)
+def test_superblocks_with_joined_tails_across_their_edges(tmp_path, ext, tiny_superblocks):
+    """Tails joined to their hits (envelope end rule) over several superblocks: the groups
+    not yet complete wait for the next superblock, and the rows are the whole frame's."""
+    st = Stream([_ringing(8)])
+    ref = detect(st, **RING_KW)
+    n_hdt = len(detect(st, **RING_KW, end_rule="hdt"))
+    assert n_hdt > 5 * len(ref)  # ~40 hardware hits joined into the bursts' few hits
+    assert _straddles(ref, SB) >= 4  # each burst spans a superblock edge
+    save(ref, tmp_path / f"ref.{ext}")
+    detect_to_file(st, output=tmp_path / f"cat.{ext}", **RING_KW)
+    _same(load(tmp_path / f"cat.{ext}"), load(tmp_path / f"ref.{ext}"))
+
+
+@pytest.mark.slow  # ~3-5 s on a loaded machine: three traces, each detected twice
+def test_superblocks_of_three_traces_with_aic_events_and_small_feature_batches(
+        tmp_path, tiny_superblocks, monkeypatch):
+    """Three traces' streams merged in catalog order (onset, trace id), AIC onsets (picked
+    after the previous hit of another superblock), events across traces, and feature
+    batches of a few hits (hit_features' batch budget lowered for both paths)."""
+    from aeproc.detection.features import feature_batches, hit_features
+
+    monkeypatch.setitem(hit_features.__kwdefaults__, "batch_samples", 9000)
+    st = Stream([_trace(2), _trace(3, channel="HF2", starts=[1010, 16_290, 30_000, 40_020,
+                                                             52_000]),
+                 _ringing(9, channel="HF0", rise=300.0)])
+    kw = {**SB_KW, "threshold_V": 0.006, "onset": "aic", "event_window_s": 5e-5,
+          "pretrigger_s": 5e-4}
+    ref = detect(st, **kw)
+    assert ref["trace_id"].nunique() == 3
+    assert (ref["event_id"].to_numpy()[1:] == ref["event_id"].to_numpy()[:-1]).any()
+    assert (ref.onset_sample < ref.trigger_sample - 5).any()  # AIC before slow rises
+    one = ref[ref.trace_id == ref.trace_id.iloc[0]]
+    w = HitWindows(start=one.start_sample, trigger=one.trigger_sample, peak=one.peak_sample,
+                   end=one.end_sample)
+    assert len(feature_batches(w, n_x=60_000, batch_samples=9000)) > 1
+    assert _straddles(ref, SB) >= 3
+    save(ref, tmp_path / "ref.parquet")
+    ids = detect_to_file(st, output=tmp_path / "cat.parquet", part_rows=2, **kw)
+    _same(load(tmp_path / "cat.parquet"), load(tmp_path / "ref.parquet"))
+    assert ids["trace_id"].astype(str).tolist() == ref["trace_id"].tolist()
+
+
+@pytest.mark.parametrize("method", ["recursive_stalta", "classic_stalta"])
+def test_superblocks_with_stalta_triggers_across_their_edges(tmp_path, tiny_superblocks,
+                                                             method):
+    """STA/LTA triggers (state carried block to block) cut into superblocks."""
+    st = Stream([_trace(2), _trace(3, channel="HF2")])
+    kw = {"method": method, "sta_s": 2e-5, "lta_s": 1e-3, "threshold_V": 0.01,
+          "chunk_samples": 1 << 10}
+    ref = detect(st, **kw)
+    assert len(ref) >= 8
+    assert _straddles(ref, SB) >= 2
+    save(ref, tmp_path / "ref.h5")
+    detect_to_file(st, output=tmp_path / "cat.h5", **kw)
+    _same(load(tmp_path / "cat.h5"), load(tmp_path / "ref.h5"))
+
+
+def test_streamed_event_ids_are_group_events_of_the_whole():
+    """Event ids counted part by part equal group_events over all onsets (ties, exact
+    window edges and events spanning the parts included)."""
+    from aeproc.detection._streaming import _Events
+    from aeproc.detection.catalog import group_events
+
+    rng = np.random.default_rng(11)
+    t = np.sort(rng.integers(200_000, 400_000, 3000)).astype(np.int64)
+    t[100:110] = t[100]  # ties
+    # the window (50 µs) exactly after an event's first hit joins it, one ns more does not
+    t = np.r_[np.int64(0), 50_000, 50_001, t]
+    ref = group_events(pd.DataFrame({"onset_ns": t}), window_s=5e-5).event_id.to_numpy()
+    ev = _Events(5e-5)
+    cuts = np.sort(rng.integers(0, len(t), 40))
+    got = np.concatenate([ev.ids(p) for p in np.split(t, cuts)])
+    np.testing.assert_array_equal(got, ref)
+    assert ref[:3].tolist() == [0, 0, 1]
+    assert (np.diff(ref) == 0).sum() > 100  # events of several hits, some across the cuts
+
+
+def test_streamed_feature_batches_are_those_of_the_whole_call(monkeypatch):
+    """The batches found a run of hits at a time (the running end carried) are
+    feature_batches of all hits. The windows overlap (a long window reaching past the next
+    ones' ends: not what a detector gives, where each hit's last sample read follows the
+    previous one's, but what makes the carried maximum matter), with 4096-sample spectra
+    (Vallen)."""
+    from aeproc.detection._streaming import _batches
+    from aeproc.detection.features import _need_end, feature_batches, spectrum_convention
+    from aeproc.settings.detection import Features
+
+    monkeypatch.setitem(hit_features.__kwdefaults__, "batch_samples", 20_000)  # the budget
+    rng = np.random.default_rng(12)
+    feat = Features(spectrum_preset="vallen")
+    # some windows longer than the batch budget (20 000): their end is carried past the
+    # next batches' budgets, which then hold one hit each
+    length = np.where(rng.random(400) < 0.1, 30_000, rng.integers(10, 300, 400))
+    trig = np.cumsum(rng.integers(50, 400, 400)).astype(np.int64)
+    end = trig + length - 1
+    w = HitWindows(start=np.maximum(trig - 500, 0), trigger=trig, peak=trig, end=end)
+    n_x = int(end[-1]) + 10
+    need_end = _need_end(w, spectrum_convention(feat), n_x)
+    assert (np.diff(need_end) < 0).any()  # the carried maximum matters
+    ref = feature_batches(w, n_x=n_x, features=feat, batch_samples=20_000)
+    got, k0, hi_max = [], 0, np.iinfo(np.int64).min
+    arrivals = np.r_[np.sort(rng.choice(np.arange(1, 400), 30, replace=False)), 400]
+    for a in arrivals.tolist():  # hits 0:a are known; the batches complete so far
+        sub = HitWindows(start=w.start[k0:a], trigger=w.trigger[k0:a], peak=w.peak[k0:a],
+                         end=w.end[k0:a])
+        b = _batches(sub, need_end[k0:a], hi_max, a == 400)
+        got += [(k0 + i, k0 + j) for i, j in b]
+        if b:
+            hi_max = max(hi_max, int(need_end[k0:k0 + b[-1][1]].max()))
+            k0 += b[-1][1]
+    assert len(ref) > 20
+    assert got == ref
+
+
+@pytest.mark.parametrize("ext", FORMATS)
+def test_writer_with_the_count_unknown_until_the_end(tmp_path, ext):
+    """n_rows=None: the count is the rows written (Parquet from its spooled row groups);
+    the file loads as the whole-frame save and no temporary file is left."""
+    df = pd.DataFrame({"x": np.arange(7.0), "n": np.arange(7)})
+    df.attrs = {"a": 1}
+    save(df, tmp_path / f"ref.{ext}")
+    with CatalogWriter(tmp_path / f"cat.{ext}", n_rows=None, attrs={"a": 1}) as wr:
+        for a, b in [(0, 3), (3, 3), (3, 7)]:
+            wr.write(df.iloc[a:b])
+    _same(load(tmp_path / f"cat.{ext}"), load(tmp_path / f"ref.{ext}"))
+    assert not [p for p in tmp_path.iterdir() if p.name.endswith(".tmp")]
+
+
+@pytest.mark.filterwarnings("ignore:.*of the record")  # dense on purpose
+@pytest.mark.parametrize(("spacing", "n_bursts"), [((150, 260), 250), ((90, 170), 350)])
+def test_superblocks_of_a_dense_trace_with_hits_closer_than_the_aic_window(
+        tmp_path, tiny_superblocks, spacing, n_bursts):
+    """Bursts every 150–260 (90–170) samples: each AIC window (200 µs) and tail window
+    (32 µs after the previous hit's last crossing, at 90–170) is clipped at the previous
+    hit's end, which often lies in the previous superblock; the rows are the whole
+    frame's."""
+    rng = np.random.default_rng(13)
+    starts = np.cumsum(rng.integers(*spacing, n_bursts)).tolist()
+    st = Stream([_trace(14, starts=starts)])
+    kw = {**SB_KW, "onset": "aic", "hdt_s": 1e-5}
+    ref = detect(st, **kw)
+    n_hdt = len(detect(st, **kw, end_rule="hdt"))
+    assert n_hdt > len(ref) > 100  # most bursts are hits, some tails joined
+    gap = ref.trigger_sample.to_numpy()[1:] - ref.end_sample.to_numpy()[:-1]
+    assert (gap < 200).mean() > 0.9  # the AIC windows reach the previous hit
+    assert _straddles(ref, SB) >= 10
+    save(ref, tmp_path / "ref.h5")
+    detect_to_file(st, output=tmp_path / "cat.h5", **kw)
+    _same(load(tmp_path / "cat.h5"), load(tmp_path / "ref.h5"))

@@ -1,0 +1,416 @@
+"""The catalog of a Stream measured and written in superblocks (:func:`detect_to_file`'s engine).
+
+Each gap-free segment is processed a superblock (:data:`SUPERBLOCK_SAMPLES` samples) at a
+time, end to end: the hit windows closed in it (threshold grouping or STA/LTA, their state
+carried from block to block), their AIC onsets, tails, features, and the catalog rows,
+which go to the :class:`~aeproc.detection._catalog_writer.CatalogWriter` as soon as no row
+of another trace can come before them. Per hit only the current superblock's arrays are
+held (and one byte, the returned ``trace_id`` code), so memory does not grow with the
+record.
+
+The rows are those of the whole-frame :func:`~aeproc.detection.detector.detect`, bit for
+bit. What a hit's results depend on outside its superblock is carried:
+
+- **AIC**: a pick depends on the previous hit's end: the previous hit is picked with the
+  new ones (and its pick dropped).
+- **Tails**: a hit's window starts after the previous hit's last crossing and its
+  analysis runs up to the next hit's window; a joined group may take any number of later
+  hits. The hits not yet final (the last group of the run: its limit, the next hit, is not
+  known yet) wait for the next superblock; ``tail_energies(..., prev_end=)`` starts the run
+  after the previous hit. Onsets re-picked after a join see the previous final hit.
+- **Features**: a hit's features can differ in the last bit with the batch it is measured
+  in (:func:`aeproc.detection.features.feature_batches`), so the hits are measured in the
+  whole call's batches: a batch is measured once the next hit shows it complete (the
+  batches' running maximum of each hit's last sample is carried).
+- **Order**: each trace's rows come in time order; the traces' streams are merged by
+  ``(onset_ns, trace_id)``, the key of the whole frame's stable sort; hit and event ids
+  (:func:`aeproc.detection.catalog.group_events`' rule) are counted on the way.
+
+The catalog is assembled whole instead (:func:`aeproc.detection.catalog.save` of
+``detect``) when the traces' columns differ (default bands at different rates), when
+counts follow a noise track's thresholds, or when a trace's onsets come out of order.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator, Sequence
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import pandas as pd
+
+from aeproc.core._util import get_logger
+from aeproc.detection._run import (
+    _assemble,
+    _attrs,
+    _ids,
+    _prepare,
+    _Run,
+    _warn_counts,
+    _window_counts,
+)
+from aeproc.detection._seghits import _aic_kw, _merge, _repick, _SegPlan
+from aeproc.detection.aic import aic_onsets
+from aeproc.detection.catalog import group_events
+from aeproc.detection.features import _need_end, hit_features, spectrum_convention
+from aeproc.detection.hits import HitWindows, find_peaks, iter_threshold_hits, seconds_to_samples
+from aeproc.detection.tails import TAIL_COLUMNS, tail_energies
+
+if TYPE_CHECKING:
+    import os
+
+    from obspy import Stream, Trace
+
+    from aeproc.settings.detection import Detection
+
+log = get_logger(__name__)
+
+#: Samples of a segment processed end to end at once (16.8 s at 1 MHz); a superblock ends at
+#: the first detection block edge (``chunk_samples``) at or after this many samples.
+SUPERBLOCK_SAMPLES = 1 << 24
+
+_NEVER = np.iinfo(np.int64).min
+
+
+class _UnorderedError(Exception):
+    """A trace's onsets came out of time order: the catalog is assembled whole."""
+
+
+def write_catalog(data: Stream | Trace, settings: Detection | None, *,
+                  output: str | os.PathLike[str], roles: Sequence[str] | None,
+                  rate: float | None, chunk_samples: int | None, progress: bool,
+                  inputs: list[dict[str, Any]] | None, part_rows: int,
+                  options: dict[str, Any]) -> pd.DataFrame:
+    """:func:`aeproc.detection.detector.detect_to_file` (module docstring)."""
+    from aeproc.detection._catalog_writer import CatalogWriter
+
+    s, by_id = _prepare(data, settings, roles, rate, options)
+    run = _Run(s, chunk_samples=chunk_samples, progress=progress)
+    plans = {tid: run.plan(tid, trs) for tid, trs in by_id.items()}
+    record_start_ns = min(tr.stats.starttime.ns for trs in by_id.values() for tr in trs)
+    attrs = _attrs(s, roles, record_start_ns, rate, run, inputs)
+    every = [p for ps in plans.values() for p in ps]
+    empty = [_empty(p, s) for p in every]
+    whole = (len({tuple(f.columns) for f in empty}) > 1
+             or len({tuple(f.dtypes) for f in empty}) > 1
+             or any(p.levels is not None for p in every))
+    if not whole:
+        try:
+            if s.event_window_s is not None:
+                attrs = {**attrs, "event_window_s": float(s.event_window_s)}
+            tids = sorted(plans)
+            streams = [_trace_rows(run, ps) for ps in plans.values()]
+            events = _Events(s.event_window_s)
+            codes: list[np.ndarray] = []
+            n_rows = 0
+            with CatalogWriter(output, n_rows=None, attrs=attrs) as wr:
+                for frames in _merged(streams):
+                    cat = _assemble(frames, s, record_start_ns, rate)
+                    cat["hit_id"] = np.arange(n_rows, n_rows + len(cat), dtype=np.int64)
+                    cat["event_id"] = events.ids(cat["onset_ns"].to_numpy())
+                    for r0 in range(0, len(cat), max(int(part_rows), 1)):
+                        wr.write(cat.iloc[r0:r0 + max(int(part_rows), 1)])
+                    n_rows += len(cat)
+                    codes.append(pd.Categorical(cat["trace_id"], categories=tids).codes)
+                if not n_rows:  # no hit: one empty part, the whole frame's columns
+                    wr.write(_assemble(empty, s, record_start_ns, rate))
+            code = np.concatenate(codes) if codes else np.empty(0, dtype=np.int8)
+            return _ids(pd.Categorical.from_codes(code, categories=tids), attrs)
+        except _UnorderedError:
+            pass
+    log.info("the catalog is assembled whole (columns differ between traces, a noise "
+             "track's thresholds, or onsets out of order)")
+    return _whole(run, every, s, record_start_ns, rate, output,
+                  _attrs(s, roles, record_start_ns, rate, run, inputs))
+
+
+def _whole(run: _Run, every: list[_SegPlan], s: Detection, record_start_ns: int,
+           rate: float | None, output: Any, attrs: dict[str, Any]) -> pd.DataFrame:
+    """``save(detect(...))``: the whole frame, from the segments' plans."""
+    from aeproc.detection.catalog import save
+
+    cat = _assemble([run.segment(p).frame() for p in every], s, record_start_ns, rate)
+    cat.attrs = attrs
+    if s.event_window_s is not None:
+        cat = group_events(cat, window_s=s.event_window_s)
+    save(cat, output)
+    return _ids(cat["trace_id"].to_numpy(dtype=object), cat.attrs)
+
+
+def _empty(p: _SegPlan, s: Detection) -> pd.DataFrame:
+    """A segment's catalog rows without a hit (its columns and dtypes)."""
+    e = np.empty(0, dtype=np.int64)
+    cols = {c: e if c == "tail_end_sample" else np.empty(0) for c in TAIL_COLUMNS}
+    return p.hits(HitWindows.empty(), e, cols, aic_onset=s.picking.onset == "aic").frame()
+
+
+class _Events:
+    """Event ids counted over rows in time order (:func:`group_events`' rule: an event opens
+    at the first hit not yet in one and takes every hit within the window of it)."""
+
+    def __init__(self, window_s: float | None) -> None:
+        self.window_ns = None if window_s is None else round(float(window_s) * 1e9)
+        self.first: int | None = None  # onset of the open event's first hit
+        self.current = -1
+
+    def ids(self, t: np.ndarray) -> np.ndarray:
+        """The event id of each of the next rows (onsets ``t``, ns, non-decreasing)."""
+        out = np.full(len(t), -1, dtype=np.int64)
+        if self.window_ns is None:
+            return out
+        i = 0
+        if self.first is not None:
+            i = int(np.searchsorted(t, self.first + self.window_ns, side="right"))
+            out[:i] = self.current
+        while i < len(t):
+            self.current += 1
+            self.first = int(t[i])
+            j = int(np.searchsorted(t, self.first + self.window_ns, side="right"))
+            out[i:j] = self.current
+            i = j
+        return out
+
+
+def _trace_rows(run: _Run, plans: list[_SegPlan]) -> Iterator[list[pd.DataFrame]]:
+    """One trace's catalog rows (before :func:`_assemble`), segment after segment, a
+    superblock at a time; onsets out of time order raise :class:`_UnorderedError`."""
+    last = _NEVER
+    for p in plans:
+        for frames in _segment_rows(run, p):
+            for f in frames:
+                t = f["onset_ns"].to_numpy()
+                if len(t) and (t[0] < last or (np.diff(t) < 0).any()):
+                    raise _UnorderedError
+                last = int(t[-1]) if len(t) else last
+            yield frames
+
+
+def _merged(streams: list[Iterator[list[pd.DataFrame]]]) -> Iterator[list[pd.DataFrame]]:
+    """The rows of every trace, in parts whose union is in catalog order once sorted by
+    ``(onset_ns, trace_id)``: a row goes out when every unfinished trace has a row after it
+    (the trace furthest behind is advanced first)."""
+    k = len(streams)
+    bufs: list[list[pd.DataFrame]] = [[] for _ in range(k)]
+    last: list[int | None] = [None] * k  # the last onset each trace gave
+    done = [False] * k
+    while not all(done):
+        i = min((j for j in range(k) if not done[j]),
+                key=lambda j: (last[j] is not None, last[j] or 0))
+        try:
+            frames = next(streams[i])
+        except StopIteration:
+            done[i] = True
+        else:
+            frames = [f for f in frames if len(f)]
+            bufs[i].extend(frames)
+            if frames:
+                last[i] = int(frames[-1]["onset_ns"].iloc[-1])
+        active = [last[j] for j in range(k) if not done[j]]
+        if any(v is None for v in active):
+            continue
+        cut = min(active, default=None)  # rows before this onset: no other row precedes them
+        out = []
+        for j in range(k):
+            if not bufs[j]:
+                continue
+            df = pd.concat(bufs[j], ignore_index=True) if len(bufs[j]) > 1 else bufs[j][0]
+            n = len(df) if cut is None else int(np.searchsorted(df["onset_ns"].to_numpy(), cut))
+            if n:
+                out.append(df.iloc[:n])
+            bufs[j] = [df.iloc[n:].reset_index(drop=True)] if n < len(df) else []
+        if out:
+            yield out
+
+
+def _superblocks(run: _Run, p: _SegPlan) -> Iterator[tuple[bool, HitWindows]]:
+    """``(last, windows)``: the hits closed in each superblock of the segment, in order."""
+    s, x, fs = run.s, p.seg.data, p.fs
+    steps: Iterator[tuple[int, HitWindows]]
+    if s.method == "threshold":
+        steps = iter_threshold_hits(
+            x, s.hits.with_options(threshold_V=p.tt.threshold_V), fs=fs,
+            chunk_samples=run.chunk_samples, progress=run.progress, name=p.name)
+    else:
+        steps = _stalta_steps(run, p)
+    mark, got = 0, []
+    cur = next(steps, None)
+    while cur is not None:  # one step ahead: the last step is known as the last
+        nxt = next(steps, None)
+        hi, w = cur
+        got.append(w)
+        if nxt is None or hi - mark >= SUPERBLOCK_SAMPLES:
+            yield nxt is None, HitWindows.concat(got)
+            mark, got = hi, []
+        cur = nxt
+
+
+def _stalta_steps(run: _Run, p: _SegPlan) -> Iterator[tuple[int, HitWindows]]:
+    """The STA/LTA triggers closed in each block (``detector._windows``, block by block)."""
+    from aeproc.detection.stalta import _blocks, check_on_off, check_stalta
+
+    s, x, fs, st = run.s, p.seg.data, p.fs, run.s.stalta
+    method = ("classic" if s.method == "classic_stalta" else
+              "frozen" if st.freeze_lta else "recursive")
+    nsta = seconds_to_samples("sta_s", st.resolved("sta_s"), fs, minimum=1)
+    nlta = seconds_to_samples("lta_s", st.resolved("lta_s"), fs, minimum=1)
+    n_pre = seconds_to_samples("pretrigger_s", s.hits.pretrigger_s, fs)
+    max_len = seconds_to_samples("max_len_s", st.max_len_s, fs, minimum=1)
+    levels = check_on_off(st.resolved("thr_on"), st.resolved("thr_off"))
+    nsta, nlta = check_stalta(nsta, nlta, "recursive" if method == "frozen" else method)
+    n = len(x)
+    for lo, _, picks in _blocks(x, method, nsta=nsta, nlta=nlta, levels=levels,
+                                max_len=max_len, chunk_samples=run.chunk_samples,
+                                progress=run.progress, name=p.name, store=False):
+        on = picks[:, 0].copy()
+        off = np.minimum(picks[:, 1], n - 1)
+        w = HitWindows(start=np.maximum(on - n_pre, 0), trigger=on, peak=find_peaks(x, on, off),
+                       end=off)
+        yield (n if lo >= n else min(n, lo + _block_len(run, n))), w
+
+
+def _block_len(run: _Run, n: int) -> int:
+    return n if run.chunk_samples is None else int(run.chunk_samples)
+
+
+def _take(w: HitWindows, a: int, b: int | None = None) -> HitWindows:
+    """Hits ``a:b`` of ``w``."""
+    sl = slice(a, b)
+    return HitWindows(start=w.start[sl], trigger=w.trigger[sl], peak=w.peak[sl], end=w.end[sl])
+
+
+def _segment_rows(run: _Run, p: _SegPlan) -> Iterator[list[pd.DataFrame]]:
+    """One segment's catalog rows, a superblock at a time (module docstring)."""
+    st = _SegState(run, p)
+    for last, w in _superblocks(run, p):
+        st.add(w)
+        st.tails(last)
+        yield st.features(last)
+    st.finish()
+
+
+class _SegState:
+    """What one segment carries from superblock to superblock: the hits waiting for their
+    tails (pre-merge windows and onsets), the final hits waiting for their feature batch,
+    and the context of the next hits (previous hits' windows, the batches' running end)."""
+
+    def __init__(self, run: _Run, p: _SegPlan) -> None:
+        s = run.s
+        self.s, self.p, self.x = s, p, p.seg.data
+        self.aic_kw = _aic_kw(s, p.fs)
+        self.n_pdt = seconds_to_samples("pdt_s", s.hits.pdt_s, p.fs, minimum=1)
+        self.merge = _merge(s)
+        self.conv = spectrum_convention(p.features)
+        self.pend, self.pend_aic = HitWindows.empty(), np.empty(0, dtype=np.int64)
+        self.prev_pre: HitWindows | None = None  # the last pre-merge hit seen
+        self.prev_end = -1  # the last crossing of the hit before self.pend
+        self.prev_post: HitWindows | None = None  # the last final hit
+        self.ready: list[tuple[HitWindows, np.ndarray, dict[str, np.ndarray]]] = []
+        self.hi_max = _NEVER  # running maximum of the measured hits' last sample + 1
+        self.n_hits = self.n_capped = self.covered = self.joined = 0
+
+    def add(self, w: HitWindows) -> None:
+        """New hits: their AIC onsets (after the previous hit), then to the tails' queue."""
+        if not len(w):
+            return
+        ctx = self.prev_pre is not None
+        ww = HitWindows.concat([self.prev_pre, w]) if ctx else w
+        aic = aic_onsets(self.x, ww, **self.aic_kw, name=self.p.name)[int(ctx):]
+        self.prev_pre = _take(w, len(w) - 1)
+        self.pend = HitWindows.concat([self.pend, w])
+        self.pend_aic = np.r_[self.pend_aic, aic]
+
+    def tails(self, last: bool) -> None:
+        """Tails of the waiting hits; all groups but the last (all, at the end) are final."""
+        w, aic, p = self.pend, self.pend_aic, self.p
+        if not len(w):
+            return
+        t = tail_energies(self.x, w, fs=p.fs, sigma=p.sigma(w.trigger), onset=aic,
+                          merge=self.merge, n_pdt=self.n_pdt, name=p.name,
+                          prev_end=self.prev_end)
+        n_final = len(t.kept) if last else len(t.kept) - 1
+        used = len(w) if last else int(t.kept[-1])  # the waiting hits consumed
+        if n_final:
+            kept = t.kept[:n_final]
+            wf = _take(t.windows, 0, n_final)
+            cols = {c: v[:n_final] for c, v in t.columns.items()}
+            af = self._repick(wf, aic, w, kept)
+            self.ready.append((wf, af, cols))
+            self.prev_post = _take(wf, n_final - 1)
+            self.joined += used - n_final
+            c, v = _window_counts(wf, self.s, fs=p.fs)
+            self.n_hits, self.n_capped, self.covered = (
+                self.n_hits + n_final, self.n_capped + c, self.covered + v)
+        if used:
+            self.prev_end = int(w.end[used - 1])
+            self.pend, self.pend_aic = _take(w, used), aic[used:]
+
+    def _repick(self, wf: HitWindows, aic: np.ndarray, before: HitWindows,
+                kept: np.ndarray) -> np.ndarray:
+        """``detector._repick`` with the previous final hit as the first one's predecessor."""
+        if self.prev_post is None:
+            return _repick(self.x, wf, aic, before, kept, self.aic_kw, self.p.name)
+        # the predecessor as row 0, unchanged (it is final): only rows ≥ 1 are picked again
+        w1 = HitWindows.concat([self.prev_post, wf])
+        b1 = HitWindows.concat([self.prev_post, before])
+        aic1 = np.r_[np.int64(0), aic]
+        kept1 = np.r_[np.int64(0), kept + 1]
+        return _repick(self.x, w1, aic1, b1, kept1, self.aic_kw, self.p.name)[1:]
+
+    def features(self, last: bool) -> list[pd.DataFrame]:
+        """The rows of the complete feature batches of the final hits (all, at the end)."""
+        if not self.ready:
+            return []
+        w = HitWindows.concat([r[0] for r in self.ready])
+        aic = np.concatenate([r[1] for r in self.ready])
+        cols = {c: np.concatenate([r[2][c] for r in self.ready]) for c in self.ready[0][2]}
+        need_end = _need_end(w, self.conv, len(self.x))
+        batches = _batches(w, need_end, self.hi_max, last)
+        aic_onset = self.s.picking.onset == "aic"
+        frames = [self.p.hits(_take(w, k0, k1), aic[k0:k1],
+                              {c: v[k0:k1] for c, v in cols.items()},
+                              aic_onset=aic_onset).frame(one_batch=True)
+                  for k0, k1 in batches]
+        used = batches[-1][1] if batches else 0
+        if used:
+            self.hi_max = max(self.hi_max, int(need_end[:used].max()))
+        self.ready = ([(_take(w, used), aic[used:], {c: v[used:] for c, v in cols.items()})]
+                      if used < len(w) else [])
+        return frames
+
+    def finish(self) -> None:
+        """The segment's log line and warnings (as the whole segment's)."""
+        p = self.p
+        if self.joined:
+            log.info("%s: %d decaying tail(s) joined to their hits (end_rule='envelope')",
+                     p.name, self.joined)
+        _warn_counts(self.n_hits, self.n_capped, self.covered, self.s, fs=p.fs,
+                     n=len(self.x), name=p.name, transient=p.transient)
+
+
+def _batches(w: HitWindows, need_end: np.ndarray, hi_max: int, last: bool
+             ) -> list[tuple[int, int]]:
+    """The complete feature batches of hits that follow the measured ones (``hi_max``: the
+    running maximum of the measured hits' ``need_end``): the hits ``k0:k1`` of
+    :func:`aeproc.detection.features.feature_batches` on all the segment's hits, counted
+    from the first hit of ``w``. A batch that reaches the last hit is complete only
+    at the segment's end (``last``): the next hit might join it."""
+    out: list[tuple[int, int]] = []
+    n = len(w)
+    if not n:
+        return out
+    budget = int(hit_features.__kwdefaults__["batch_samples"])  # the whole call's batches
+    lo_all = np.maximum(np.minimum(w.start, w.trigger - 1), 0)
+    hi_all = np.maximum.accumulate(np.maximum(need_end, hi_max))
+    copied = np.cumsum(2 * (need_end - w.start))
+    k0 = 0
+    while k0 < n:
+        lo = int(lo_all[k0])
+        k1 = int(np.searchsorted(hi_all, lo + budget, side="right"))
+        base = int(copied[k0 - 1]) if k0 else 0
+        k1 = min(k1, int(np.searchsorted(copied, base + budget, side="right")))
+        k1 = max(k1, k0 + 1)
+        if k1 >= n and not last:
+            break
+        out.append((k0, min(k1, n)))
+        k0 = k1
+    return out
