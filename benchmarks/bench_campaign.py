@@ -11,27 +11,43 @@ folder. The ratio of the two wall times is the speed-up (goal ≥ 1.8 on 2 cores
 
 Per-task overhead: the wall time of 200 no-op tasks through the same scheduler, per task;
 and the time of a re-run where every experiment is done (the skip check), per experiment.
-Memory: peak resident memory (``VmHWM``) of the scheduler and of each worker.
+Memory: peak resident memory (``VmHWM``) of the scheduler and of each worker. Every timing
+is the best of ``REPEAT`` (3), the 1- and 2-worker runs interleaved on two clusters open
+at once, so a change in the machine's load hits both.
+
+The split row: one long synthetic 1 MHz record (15 s; 6 s with ``--quick``) in an HDF5
+file, :func:`aeproc.campaign.split.detect_split` on 1 and 2 workers (each worker
+memory-maps the file and reads its blocks), each catalog checked equal to serial
+``detect`` bit for bit, serial ``detect`` timed in this process for reference.
 
 Usage::
 
-    .venv/bin/python benchmarks/bench_campaign.py [--quick]
+    .venv/bin/python benchmarks/bench_campaign.py [--quick] [--split-only]
 """
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import os
 import shutil
 import sys
 import tempfile
 import time
+from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 N_EXPERIMENTS = 8
 SCENES = ("glass-1mm-30kPa", "glass-4mm-60kPa")
+#: Timed runs per configuration (the best is reported: the machine is shared).
+REPEAT = 3
+#: ``--split-only``: only the split row (for re-measuring it alone).
+SPLIT_ONLY = "--split-only" in sys.argv[1:]
+#: Nominal block of the split record (s): 12 tasks of the quick record, 30 of the full one.
+SPLIT_BLOCK_S = 0.5
 
 
 def _vmhwm_mb() -> float:
@@ -79,54 +95,169 @@ def _experiments(root: Path, duration_s: float) -> Path:
     return root / "campaign.toml"
 
 
-def _run(root: Path, campaign: Path, workers: int) -> dict[str, float]:
-    import cloudpickle
+@contextlib.contextmanager
+def _clusters(counts: tuple[int, ...]) -> Iterator[dict[int, Any]]:
+    """One embedded LocalCluster per worker count, all open at once (runs interleave)."""
     from distributed import Client, LocalCluster
 
+    with contextlib.ExitStack() as stack:
+        out = {}
+        for w in counts:
+            cluster = stack.enter_context(LocalCluster(
+                n_workers=w, threads_per_worker=1, processes=True, dashboard_address=None,
+                silence_logs=logging.ERROR))
+            out[w] = stack.enter_context(Client(cluster))
+        yield out
+
+
+def _warm(root: Path, client: Any, tag: str) -> None:
+    """One experiment processed on every worker, outside the timing (numba, imports)."""
     from aeproc.campaign.config import Campaign
-    from aeproc.campaign.engine import _specs, run_campaign
+    from aeproc.campaign.engine import _specs
     from aeproc.campaign.tasks import run_task
 
+    for k, a in enumerate(list(client.scheduler_info()["workers"])):
+        spec = _specs(Campaign.load(root / "warm.toml"), root / f"warm-{tag}-{k}")[0]
+        client.submit(run_task, spec, workers=[a], pure=False).result()
+
+
+def _campaign_once(client: Any, campaign: Path, out: Path) -> tuple[float, float]:
+    from aeproc.campaign.engine import run_campaign
+
+    cpu0 = sum(client.run(_cpu_s).values())
+    t0 = time.perf_counter()
+    res = run_campaign(campaign, out, scheduler=client, progress=False)
+    wall = time.perf_counter() - t0
+    assert len(res.ran) == N_EXPERIMENTS, res.text()
+    return wall, sum(client.run(_cpu_s).values()) - cpu0
+
+
+def _overheads(client: Any, campaign: Path, out: Path) -> dict[str, float]:
+    from aeproc.campaign.engine import run_campaign
+
+    t0 = time.perf_counter()
+    again = run_campaign(campaign, out, scheduler=client, progress=False)
+    skip = time.perf_counter() - t0
+    assert len(again.skipped) == N_EXPERIMENTS
+    n = 200
+    t0 = time.perf_counter()
+    client.gather(client.map(_noop, range(n), pure=False))
+    noop = (time.perf_counter() - t0) / n
+    return {"skip": skip, "noop": noop, "worker_mb": max(client.run(_vmhwm_mb).values()),
+            "scheduler_mb": client.run_on_scheduler(_vmhwm_mb)}
+
+
+def _run_campaigns(root: Path, campaign: Path, clients: dict[int, Any]
+                   ) -> dict[int, dict[str, float]]:
+    """Best of ``REPEAT`` campaign runs per worker count, the counts interleaved."""
+    import cloudpickle
+
     cloudpickle.register_pickle_by_value(sys.modules[__name__])
-    with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                      dashboard_address=None, silence_logs=logging.ERROR) as cluster, \
-            Client(cluster) as client:
-        addrs = list(client.scheduler_info()["workers"])
-        for k, a in enumerate(addrs):  # warm-up on every worker, outside the timing
-            spec = _specs(Campaign.load(root / "warm.toml"), root / f"warm-{workers}-{k}")[0]
-            client.submit(run_task, spec, workers=[a], pure=False).result()
-        out = root / f"out-{workers}"
-        cpu0 = sum(client.run(_cpu_s).values())
+    for w, c in clients.items():
+        _warm(root, c, str(w))
+    best: dict[int, dict[str, float]] = {w: {"wall": float("inf")} for w in clients}
+    for rep in range(REPEAT):
+        for w, c in clients.items():
+            wall, cpu = _campaign_once(c, campaign, root / f"out-{w}-{rep}")
+            if wall < best[w]["wall"]:
+                best[w] = {"wall": wall, "cpu": cpu}
+    for w, c in clients.items():
+        best[w].update(_overheads(c, campaign, root / f"out-{w}-0"))
+    return best
+
+
+def _long_record(path: Path, duration_s: float, seed: int = 0) -> Path:
+    """A 1 MHz float32 record: noise σ = 1 mV and 300 decaying bursts per second (HDF5)."""
+    import numpy as np
+    from obspy import Stream, Trace, UTCDateTime
+
+    from aeproc.io import write
+
+    fs, rng = 1e6, np.random.default_rng(seed)
+    n = int(duration_s * fs)
+    x = rng.normal(0.0, 1e-3, n).astype(np.float32)
+    k = np.arange(4000)
+    for t0 in np.sort(rng.integers(0, n - 4000, rng.poisson(300 * duration_s))).tolist():
+        amp, f, tau = 10 ** rng.uniform(-2, -0.5), rng.uniform(1e5, 3e5), rng.uniform(1e-4, 5e-4)
+        x[t0:t0 + 4000] += (amp * np.sin(2 * np.pi * f * k / fs) * np.exp(-k / (tau * fs))
+                            ).astype(np.float32)
+    tr = Trace(x, header={"sampling_rate": fs, "starttime": UTCDateTime(2024, 1, 1)})
+    return write(Stream([tr]), path)
+
+
+def _run_split(root: Path, duration_s: float, clients: dict[int, Any]) -> dict[str, Any]:
+    """One long record through ``detect_split`` (best of ``REPEAT``, counts interleaved),
+    checked equal to serial ``detect``; serial ``detect`` timed in this process."""
+    import pandas as pd
+
+    from aeproc.campaign.split import detect_split
+    from aeproc.detection.detector import detect
+    from aeproc.io import read
+
+    path = _long_record(root / "long.h5", duration_s)
+    warm = _long_record(root / "warm.h5", 0.3, seed=1)
+    for c in clients.values():  # compile the kernels on every worker, outside the timing
+        detect_split(warm, scheduler=c, block_s=0.05)
+    serial_s, serial = float("inf"), None
+    for _ in range(REPEAT):
         t0 = time.perf_counter()
-        res = run_campaign(campaign, out, scheduler=client, progress=False)
-        wall = time.perf_counter() - t0
-        cpu = sum(client.run(_cpu_s).values()) - cpu0
-        assert len(res.ran) == N_EXPERIMENTS, res.text()
-        t0 = time.perf_counter()
-        again = run_campaign(campaign, out, scheduler=client, progress=False)
-        skip = time.perf_counter() - t0
-        assert len(again.skipped) == N_EXPERIMENTS
-        n = 200
-        t0 = time.perf_counter()
-        client.gather(client.map(_noop, range(n), pure=False))
-        noop = (time.perf_counter() - t0) / n
-        worker_mb = max(client.run(_vmhwm_mb).values())
-        scheduler_mb = client.run_on_scheduler(_vmhwm_mb)
-    return {"wall": wall, "cpu": cpu, "skip": skip, "noop": noop, "worker_mb": worker_mb,
-            "scheduler_mb": scheduler_mb}
+        serial = detect(read(path))
+        serial_s = min(serial_s, time.perf_counter() - t0)
+    best = {w: float("inf") for w in clients}
+    share = {}
+    for _ in range(REPEAT):
+        for w, c in clients.items():
+            cpu0 = sum(c.run(_cpu_s).values())
+            t0 = time.perf_counter()
+            cat = detect_split(path, scheduler=c, block_s=SPLIT_BLOCK_S)
+            wall = time.perf_counter() - t0
+            if wall < best[w]:
+                best[w] = wall
+                share[w] = (sum(c.run(_cpu_s).values()) - cpu0) / (wall * w)
+            pd.testing.assert_frame_equal(cat, serial, check_exact=True)
+    n_blocks = len(range(0, int(duration_s * 1e6), int(SPLIT_BLOCK_S * 1e6)))
+    return {"serial": serial_s, "walls": best, "share": share, "hits": len(serial),
+            "blocks": n_blocks, "mb": duration_s * 1e6 * 4 / 1e6}
+
+
+def _split_text(sp: dict[str, Any], duration_s: float) -> str:
+    walls = sp["walls"]
+    rows = ["| run | wall (s) | MB/s of float32 samples | per worker MB/s | worker CPU / "
+            "(wall × workers) |", "|---|---|---|---|---|",
+            f"| serial `detect` (this process) | {sp['serial']:.2f} | "
+            f"{sp['mb'] / sp['serial']:.1f} | {sp['mb'] / sp['serial']:.1f} | |"]
+    for w, wall in walls.items():
+        rows.append(f"| `detect_split`, {w} worker(s) | {wall:.2f} | {sp['mb'] / wall:.1f} | "
+                    f"{sp['mb'] / wall / w:.1f} | {sp['share'][w]:.2f} |")
+    return "\n\n".join([
+        "### one long record split across workers",
+        f"{duration_s:g} s of one 1 MHz float32 channel ({sp['mb']:.0f} MB in an HDF5 file, "
+        f"memory-mapped by each worker), {sp['hits']} hits, nominal blocks of "
+        f"{SPLIT_BLOCK_S:g} s ({sp['blocks']} tasks), default detection settings. Speed-up "
+        f"1 → 2 workers: **{walls[1] / walls[2]:.2f}×** (goal ≥ 1.8×); each split catalog was "
+        "checked equal to the serial one (`assert_frame_equal(check_exact=True)`).",
+        "\n".join(rows)])
 
 
 def main(quick: bool = False) -> str:
     """Run the campaign benchmark and return the markdown section."""
     duration_s = 0.5 if quick else 1.0
+    split_s = 6.0 if quick else 15.0
+    load0 = os.getloadavg()
     root = Path(tempfile.mkdtemp(prefix="aeproc-bench-campaign-"))
     try:
         t0 = time.perf_counter()
-        campaign = _experiments(root, duration_s)
+        campaign = None if SPLIT_ONLY else _experiments(root, duration_s)
         synth_s = time.perf_counter() - t0
-        runs = {w: _run(root, campaign, w) for w in (1, 2)}
+        with _clusters((1, 2)) as clients:
+            sp = _run_split(root, split_s, clients)
+            if SPLIT_ONLY:
+                print(_split_text(sp, split_s), f"load {load0[0]:.1f} -> {os.getloadavg()[0]:.1f}")
+                return _split_text(sp, split_s)
+            runs = _run_campaigns(root, campaign, clients)
     finally:
         shutil.rmtree(root, ignore_errors=True)
+    load1 = os.getloadavg()
     one, two = runs[1], runs[2]
     rows = ["| workers | campaign wall (s) | per experiment (s) | worker CPU / (wall × workers) "
             "| no-op task (ms) | re-run, all done (s) | peak worker RSS (MB) | "
@@ -140,8 +271,10 @@ def main(quick: bool = False) -> str:
         "## campaign",
         f"{N_EXPERIMENTS} experiments of {duration_s:g} s synthetic record (scenes "
         f"{', '.join(SCENES)}; synthesis {synth_s:.0f} s, not timed below), "
-        f"{os.cpu_count()} cores. Speed-up 1 → 2 workers: **{one['wall'] / two['wall']:.2f}×** "
-        "(goal ≥ 1.8×; the ratio of two runs in this process).",
+        f"{os.cpu_count()} cores, load average {load0[0]:.1f} before and {load1[0]:.1f} after "
+        f"(1 min). Speed-up 1 → 2 workers: **{one['wall'] / two['wall']:.2f}×** "
+        f"(goal ≥ 1.8×; best of {REPEAT} runs each, the 1- and 2-worker runs interleaved, "
+        "both clusters open in this process).",
         "\n".join(rows),
         "Worker CPU / (wall × workers) is the share of the wall time the workers computed: "
         "near 1 when each worker had a core to itself, lower when other processes took "
@@ -153,6 +286,7 @@ def main(quick: bool = False) -> str:
         "client process, so its peak includes this script's synthesis of the scenes. The "
         "machine is shared with other work: "
         "absolute times are noisy, the ratio less so.",
+        _split_text(sp, split_s),
     ])
     print(text)
     return text

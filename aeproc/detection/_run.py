@@ -7,7 +7,7 @@ with its ``attrs``, and the warnings about a segment's hits.
 from __future__ import annotations
 
 import warnings
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -107,8 +107,10 @@ def _select(data: Stream | Trace, roles: Sequence[str] | None) -> dict[str, list
 class _Run:
     """Detection of one Stream: per trace, per gap-free segment; collects the trace info."""
 
-    def __init__(self, s: Detection, *, chunk_samples: int | None, progress: bool) -> None:
+    def __init__(self, s: Detection, *, chunk_samples: int | None, progress: bool,
+                 thresholds: Mapping[str, TraceThreshold] | None = None) -> None:
         self.s, self.chunk_samples, self.progress = s, chunk_samples, progress
+        self.thresholds = dict(thresholds or {})  # given per trace id: not measured here
         self.trace_info: dict[str, Any] = {}
         self.tracks: list[dict[str, list[Any]]] = []  # the noise track of each segment
 
@@ -123,8 +125,9 @@ class _Run:
         meta = _aeproc_meta(segs[0])
         fs = check_fs(segs[0].stats.sampling_rate)
         gain_dB = float(meta.get("gain_dB", 0.0) or 0.0)
-        tt = trace_threshold(self.s.hits, segs, gain_dB=gain_dB, name=f"trace {tid}",
-                             automatic=self.s.method == "threshold")
+        tt = self.thresholds.get(tid) or trace_threshold(
+            self.s.hits, segs, gain_dB=gain_dB, name=f"trace {tid}",
+            automatic=self.s.method == "threshold")
         if len(segs) > 1:
             log.warning(
                 "%s: %d gap(s) in the record; detection restarts after each gap, no hit spans one",

@@ -25,7 +25,7 @@ seconds), so a hit keeps its sample at MHz rates and over days of recording.
 from __future__ import annotations
 
 import os
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -56,6 +56,8 @@ from aeproc.settings.detection import Detection
 if TYPE_CHECKING:
     from obspy import Stream, Trace
 
+    from aeproc.detection.noise import TraceThreshold
+
 __all__ = [
     "HitWindows",
     "characteristic",
@@ -79,6 +81,7 @@ def detect(
     chunk_samples: int | None = DEFAULT_CHUNK_SAMPLES,
     progress: bool = False,
     inputs: list[dict[str, Any]] | None = None,
+    thresholds: Mapping[str, TraceThreshold] | None = None,
     **options: Any,
 ) -> pd.DataFrame:
     """Detect hits on every (AE) trace of a Stream and measure them: the catalog.
@@ -110,6 +113,10 @@ def detect(
         tqdm progress bars.
     inputs : list of dict or None
         Input files (``{"path", "sha256"}``) recorded in ``df.attrs``.
+    thresholds : mapping of trace id to TraceThreshold, optional
+        Thresholds and noise σ measured elsewhere, used instead of measuring them on these
+        samples (:func:`aeproc.detection.noise.trace_threshold` of the whole record, when one
+        block of it is detected, as :func:`aeproc.campaign.split.detect_split` does).
     **options
         Flat settings over ``settings`` (``threshold_V=6e-3, hdt_s=2e-4, onset="aic"``;
         every name in ``Detection.option_names()``).
@@ -151,7 +158,7 @@ def detect(
     ([[1002, 1005]], 'aic')
     """
     s, by_id = _prepare(data, settings, roles, displacement_rate_m_per_s, options)
-    run = _Run(s, chunk_samples=chunk_samples, progress=progress)
+    run = _Run(s, chunk_samples=chunk_samples, progress=progress, thresholds=thresholds)
     parts = [p for tid, trs in by_id.items() for p in run.trace(tid, trs)]
     frames = [p.frame() for p in parts]
     record_start_ns = min(tr.stats.starttime.ns for trs in by_id.values() for tr in trs)

@@ -1,0 +1,383 @@
+"""One long record split across Dask workers, the catalog equal to the serial one bit for bit.
+
+:func:`detect_split` cuts a record into blocks of about ``block_s`` and runs
+:func:`aeproc.detection.detector.detect` on each block (with margins) on a
+``dask.distributed`` cluster; the blocks' hits are put together, renumbered and grouped
+into events over the whole catalog. The result equals ``detect(trace, settings)`` on the
+whole trace (every column, ``check_exact``; the ``attrs`` too), whatever the block length
+and the number of workers. Why, by construction:
+
+**Cut points are quiet points of the data.** Let ``G`` be the *quiet gap*
+(:func:`quiet_gap_samples`): at least ``n_hdt + n_hlt`` samples (HDT + HLT) and at least the
+tail analysis's reach, ``n_tail + 2·n_W + n_aic + 2`` (the longest tail
+:data:`aeproc.detection.tails.TAIL_MAX_S`, the envelope window ``n_W`` and the AIC
+pretrigger ``n_aic``). A sample ``q`` is *quiet* when no sample of ``[q − G, q)`` is at or
+above the threshold (the record's start is quiet). At a quiet point:
+
+- the hit grouping is idle whatever came before: every earlier hit's last crossing ``e`` is
+  before ``q − G``, so its close ``C ≤ e + n_hdt + 1`` (the maximum-duration rule only
+  closes earlier) and its lockout ends at ``C + n_hlt ≤ q`` (hits.py's definitions); the
+  first crossing at or after ``q`` triggers a hit, as at a record's start;
+- no hit triggered at or after ``q`` touches one triggered before it: the AIC window and
+  the tail window start after ``trigger − n_aic − n_W > q − G``, past the previous hit's last
+  crossing; the previous hit's tail ends within ``n_tail`` of its last crossing, so before
+  ``q`` (the envelope end rule cannot join across ``q``) and before the next hit's window
+  (the cap at the next hit never binds).
+
+So the hits triggered in ``[q_k, q_{k+1})`` of two quiet points, with their features,
+depend only on the samples from ``q_k − margin`` to ``q_{k+1} + margin``
+(:func:`split_margin_samples`: pretrigger, AIC and envelope windows before; the tails and a
+fixed-length spectrum after). The cut ``q_k`` is the first quiet point at or after the
+nominal edge ``k·block``: a property of the data alone, found by scanning forward from the
+edge (a few milliseconds of a typical record, never the whole). A block with no quiet point
+(its cut is at or past the next edge) is merged with the block before it: that block's work
+runs from its cut to the next cut that exists (:class:`SplitPlan` says how many merged).
+
+**One threshold and one noise level for the whole record.** The threshold (and the
+burst-free noise σ the tails and the envelope end rule use) is computed once, on the whole
+trace, with :func:`aeproc.detection.noise.trace_threshold`, as ``detect`` does, and each
+block's ``detect`` uses it (``detect(..., thresholds={trace_id: that result})``).
+
+**Not offered** (each a one-line :class:`~aeproc.core.errors.AeprocError`): STA/LTA
+detection (the recursive STA/LTA carries its state over the whole record; a serial
+pre-pass giving the exact state at each cut is not written, and a warm-up would not be
+exact), a noise track (``noise_window_s``: its windows run from the record's start), and
+records with gaps or several traces (give one gap-free trace).
+
+Sources: an ObsPy ``Trace`` (or a ``Stream`` of one trace) in memory, whose blocks are
+sent to the workers, or a recording file any reader of :func:`aeproc.io.read` opens,
+which every worker opens itself and reads only its block of (an aeproc HDF5 file is
+memory-mapped: the workers must see the same path; a format whose reader decodes the
+whole file, such as MiniSEED or TDMS, is decoded whole by every block's task: convert
+long records to HDF5 first).
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import pandas as pd
+
+from aeproc.core._util import get_logger
+from aeproc.core.errors import AeprocError
+from aeproc.core.timing import onset_ns_from
+from aeproc.settings.detection import Detection
+
+if TYPE_CHECKING:
+    from obspy import Trace
+
+
+__all__ = ["DEFAULT_BLOCK_S", "SAMPLE_COLUMNS", "SplitPlan", "detect_split", "find_cut",
+           "plan_split", "quiet_gap_samples", "split_margin_samples"]
+
+log = get_logger(__name__)
+
+#: Nominal block length (s) of :func:`detect_split`: 10 s of a 1 MHz channel is 40 MB of
+#: float32, long beside the margins (~10 ms) and the scheduler's per-task cost (~ms).
+DEFAULT_BLOCK_S = 10.0
+
+#: Catalog columns holding sample indices (shifted by a block's first sample).
+SAMPLE_COLUMNS = ("start_sample", "onset_sample", "trigger_sample", "peak_sample",
+                  "end_sample", "aic_onset_sample", "tail_end_sample")
+
+
+
+def _samples(name: str, seconds: float | None, fs: float) -> int:
+    from aeproc.detection.hits import seconds_to_samples
+
+    return int(seconds_to_samples(name, seconds, fs, none=0) or 0)
+
+
+def _tail_windows(fs: float) -> tuple[int, int]:
+    """``(n_W, n_tail)`` of :mod:`aeproc.detection.tails` at ``fs``."""
+    from aeproc.detection.tails import ENVELOPE_WINDOW_S, TAIL_MAX_S
+
+    n_w = max(8, round(ENVELOPE_WINDOW_S * fs))
+    return n_w, max(n_w, round(TAIL_MAX_S * fs))
+
+
+def quiet_gap_samples(settings: Detection, *, fs: float) -> int:
+    """The quiet gap ``G`` (samples) of the module docstring, for ``settings`` at ``fs``."""
+    h = settings.hits
+    n_w, n_tail = _tail_windows(fs)
+    n_aic = _samples("aic_pretrigger_s", settings.picking.aic_pretrigger_s, fs)
+    grouping = _samples("hdt_s", h.hdt_s, fs) + _samples("hlt_s", h.hlt_s, fs)
+    return int(max(grouping, n_tail + 2 * n_w + n_aic + 2))
+
+
+def split_margin_samples(settings: Detection, *, fs: float) -> int:
+    """Samples read on each side of a block's cut points (what a hit reads around itself)."""
+    from aeproc.detection.features import spectrum_convention
+
+    n_w, _ = _tail_windows(fs)
+    conv = spectrum_convention(settings.features)
+    nfft = int(conv.nfft or 0) if conv.fixed_length else 0
+    reach = (_samples("pretrigger_s", settings.hits.pretrigger_s, fs)
+             + _samples("aic_pretrigger_s", settings.picking.aic_pretrigger_s, fs))
+    return int(quiet_gap_samples(settings, fs=fs) + reach + nfft + 4 * n_w + 16)
+
+
+def find_cut(x: Any, edge: int, *, threshold_V: float, gap: int,
+             chunk_samples: int = 1 << 16) -> int:
+    """The first quiet point at or after ``edge``: no sample of ``[q − gap, q)`` is at or
+    above ``threshold_V`` (``len(x)`` if none; ``0`` for ``edge ≤ 0``).
+
+    The comparison is the hit detector's own (:func:`aeproc.detection.hits.crossing_mask`);
+    ``x`` is read forward from ``edge − gap`` in blocks of ``chunk_samples`` until the point
+    is found.
+
+    Examples
+    --------
+    >>> x = np.zeros(100); x[[10, 30, 31, 60]] = 1.0
+    >>> [find_cut(x, e, threshold_V=0.5, gap=5) for e in (0, 12, 33, 40, 95)]
+    [0, 16, 37, 40, 95]
+    """
+    from aeproc.detection.hits import crossing_mask
+
+    n = len(x)
+    if edge <= 0:
+        return 0
+    if edge >= n:
+        return n
+    gap = int(gap)
+    pos = max(0, edge - gap)
+    cand = edge  # the candidate quiet point, given the crossings seen so far
+    step = max(int(chunk_samples), 4 * gap)
+    while pos < n:
+        hi = min(n, pos + step)
+        c = np.flatnonzero(crossing_mask(np.asarray(x[pos:hi]), threshold_V)) + pos
+        if len(c):
+            # the candidate after each crossing, given the one before it
+            prev_cand = np.maximum(edge, np.r_[cand - gap - 1, c[:-1]] + gap + 1)
+            prev_cand[0] = cand
+            ok = np.flatnonzero(c >= prev_cand)
+            if len(ok):
+                return int(prev_cand[ok[0]])
+            cand = max(edge, int(c[-1]) + gap + 1)
+        if cand <= hi:
+            return min(cand, n)
+        pos = hi
+    return min(cand, n)
+
+
+@dataclass(frozen=True)
+class SplitPlan:
+    """Where a record is cut.
+
+    Attributes
+    ----------
+    cuts : ndarray of int64
+        Increasing cut samples, ``cuts[0] = 0``, ``cuts[-1] = n``; block ``k`` keeps the hits
+        triggered in ``[cuts[k], cuts[k + 1])``.
+    gap_samples, margin_samples, block_samples : int
+        The quiet gap, the margin read on each side and the nominal block length.
+    merged : int
+        Nominal blocks without a quiet point, merged with the block before them.
+    """
+
+    cuts: np.ndarray
+    gap_samples: int
+    margin_samples: int
+    block_samples: int
+    merged: int
+
+    def __len__(self) -> int:
+        return len(self.cuts) - 1
+
+    def block(self, k: int, n: int) -> tuple[int, int]:
+        """Samples ``[lo, hi)`` block ``k`` reads (its cuts with the margins)."""
+        lo = max(0, int(self.cuts[k]) - self.margin_samples)
+        return lo, min(n, int(self.cuts[k + 1]) + self.margin_samples)
+
+
+def plan_split(x: Any, settings: Detection, *, fs: float, threshold_V: float,
+               block_samples: int) -> SplitPlan:
+    """The cut points of ``x`` (see the module docstring) for nominal blocks of
+    ``block_samples``."""
+    n = len(x)
+    gap = quiet_gap_samples(settings, fs=fs)
+    edges = range(int(block_samples), n, int(block_samples))
+    found = [find_cut(x, e, threshold_V=threshold_V, gap=gap) for e in edges]
+    cuts = np.unique(np.asarray([0, *found, n], dtype=np.int64))
+    return SplitPlan(cuts=cuts, gap_samples=gap,
+                     margin_samples=split_margin_samples(settings, fs=fs),
+                     block_samples=int(block_samples), merged=len(edges) + 2 - len(cuts))
+
+
+def _check(settings: Detection | None, block_s: Any) -> tuple[Detection, float]:
+    s = Detection() if settings is None else settings
+    if not isinstance(s, Detection):
+        raise AeprocError(f"settings must be an aeproc.settings.Detection, got "
+                          f"{type(settings).__name__}")
+    if s.method != "threshold":
+        raise AeprocError(f"detect_split: method = {s.method!r} is not offered (the STA/LTA "
+                          "state spans the whole record); use method = 'threshold' or detect")
+    if s.hits.noise_window_s is not None:
+        raise AeprocError(f"detect_split: noise_window_s = {s.hits.noise_window_s!r} is not "
+                          "offered (the noise track's windows run from the record's start); "
+                          "leave it unset or use detect")
+    if (isinstance(block_s, bool) or not isinstance(block_s, int | float)
+            or not np.isfinite(block_s) or block_s <= 0):
+        raise AeprocError(f"detect_split: block_s = {block_s!r} must be a finite number of "
+                          "seconds > 0")
+    return s, float(block_s)
+
+
+def _one_trace(source: Any, roles: Sequence[str] | None) -> Trace:
+    """The one gap-free trace of ``source`` (a Trace, a Stream or a recording file)."""
+    from obspy import Stream, Trace
+
+    where = ""
+    if isinstance(source, str | os.PathLike):
+        from aeproc.io import read
+
+        where = f"{str(source)!r}: "
+        source = read(Path(source))
+    traces = [source] if isinstance(source, Trace) else list(source) \
+        if isinstance(source, Stream) else None
+    if traces is None:
+        raise AeprocError(f"detect_split: source must be an obspy Trace or Stream or a "
+                          f"recording file, got {type(source).__name__}")
+    picked = [t for t in traces if roles is None
+              or (t.stats.get("aeproc") or {}).get("role") in (None, *roles)]
+    if len(picked) != 1:
+        raise AeprocError(f"detect_split: {where}{len(picked)} traces of roles {roles!r}; give "
+                          "one trace (split a Stream by trace and call detect_split on each)")
+    tr = picked[0]
+    if isinstance(tr.data, np.ma.MaskedArray):
+        raise AeprocError(f"detect_split: {where}trace {tr.id} has gaps (masked samples); "
+                          "give a gap-free trace, or use detect")
+    return tr
+
+
+@dataclass(frozen=True)
+class _Block:
+    """What one block's task needs (plain data: it travels to the worker)."""
+
+    lo: int
+    hi: int
+    keep: tuple[int, int]
+    path: str | None
+    trace_id: str
+    header: dict[str, Any]
+    settings: Detection
+    threshold: Any
+    roles: tuple[str, ...] | None
+    rate: float | None
+    inputs: list[dict[str, Any]] | None
+
+
+def _block_task(block: _Block, data: np.ndarray | None) -> tuple[pd.DataFrame, dict[str, Any]]:
+    """One block's kept rows (samples and onsets on the whole record's grid) and attrs."""
+    from obspy import Trace, UTCDateTime
+
+    from aeproc.detection.detector import detect
+
+    b = block
+    if data is None:  # the worker reads its own block of the file
+        data = np.asarray(_one_trace(b.path, b.roles).data[b.lo:b.hi])
+    hdr = dict(b.header)
+    fs, t0_ns = float(hdr["sampling_rate"]), int(hdr.pop("starttime_ns"))
+    hdr["starttime"] = UTCDateTime(ns=int(onset_ns_from(t0_ns, b.lo, fs=fs)))
+    hdr["npts"] = len(data)
+    tr = Trace(data=data, header=hdr)
+    cat = detect(tr, b.settings, roles=b.roles, displacement_rate_m_per_s=b.rate,
+                 inputs=b.inputs, thresholds={tr.id: b.threshold})
+    trig = cat["trigger_sample"].to_numpy() + b.lo
+    out = cat[(trig >= b.keep[0]) & (trig < b.keep[1])].reset_index(drop=True)
+    for c in SAMPLE_COLUMNS:
+        if c in out:
+            out[c] = out[c] + b.lo
+    out["onset_ns"] = np.asarray(onset_ns_from(t0_ns, out["onset_sample"].to_numpy(), fs=fs),
+                                 dtype=np.int64).reshape(-1)
+    return out, dict(cat.attrs)
+
+
+def detect_split(source: Any, settings: Detection | None = None, *, scheduler: Any = None,
+                 workers: int | None = None, block_s: float = DEFAULT_BLOCK_S,
+                 roles: Sequence[str] | None = ("hf",),
+                 displacement_rate_m_per_s: float | None = None,
+                 inputs: list[dict[str, Any]] | None = None) -> pd.DataFrame:
+    """:func:`aeproc.detection.detector.detect` of one long trace, in blocks on Dask workers.
+
+    Parameters
+    ----------
+    source : obspy.Trace, obspy.Stream or path
+        One gap-free trace (a Stream of one trace of ``roles``), or a recording file that
+        each worker reads its block of (see the module docstring).
+    settings : aeproc.settings.Detection, optional
+        The threshold detector's settings (no STA/LTA, no ``noise_window_s``).
+    scheduler : None, str or distributed.Client
+        As :func:`aeproc.campaign.engine.run_campaign`: None, an embedded local cluster.
+    workers : int, optional
+        Worker processes of the embedded cluster (default: the number of cores).
+    block_s : float
+        Nominal block length in seconds; each cut is the first quiet point after it.
+    roles, displacement_rate_m_per_s, inputs
+        As for ``detect``.
+
+    Returns
+    -------
+    pandas.DataFrame
+        The catalog ``detect(source, settings, ...)`` gives, bit for bit, with its ``attrs``;
+        ``attrs["split"]`` is not added (the frame is the serial one).
+    """
+    from aeproc.campaign.engine import _check_cluster_options, _client
+    from aeproc.detection.catalog import group_events
+    from aeproc.detection.hits import check_fs
+    from aeproc.detection.noise import trace_threshold
+
+    s, block_s = _check(settings, block_s)
+    _check_cluster_options(scheduler, workers)
+    path = str(source) if isinstance(source, str | os.PathLike) else None
+    tr = _one_trace(source, roles)
+    fs = check_fs(tr.stats.sampling_rate)
+    meta = tr.stats.get("aeproc") or {}
+    gain_dB = float(meta.get("gain_dB", 0.0) or 0.0)
+    tt = trace_threshold(s.hits, [tr], gain_dB=gain_dB, name=f"trace {tr.id}", automatic=True)
+    n = len(tr.data)
+    plan = plan_split(tr.data, s, fs=fs, threshold_V=float(tt.threshold_V),
+                      block_samples=max(1, round(block_s * fs)))
+    if plan.merged:
+        log.info("trace %s: %d block(s) without a quiet point merged with the one before",
+                 tr.id, plan.merged)
+    header = {k: v for k, v in tr.stats.items() if k not in ("starttime", "endtime", "npts",
+                                                              "delta")}
+    header["starttime_ns"] = int(tr.stats.starttime.ns)
+    blocks = [_Block(lo=lo, hi=hi, keep=(int(plan.cuts[k]), int(plan.cuts[k + 1])), path=path,
+                     trace_id=tr.id, header=header, settings=s, threshold=tt,
+                     roles=tuple(roles) if roles is not None else None,
+                     rate=displacement_rate_m_per_s, inputs=inputs)
+              for k in range(len(plan)) for lo, hi in [plan.block(k, n)]]
+    with _client(scheduler, workers) as client:
+        futures = []
+        for b in blocks:
+            data = None if path else client.scatter(np.asarray(tr.data[b.lo:b.hi]))
+            futures.append(client.submit(_block_task, b, data, pure=False))
+        results = client.gather(futures)
+    return _assemble(results, s, record_start_ns=int(tr.stats.starttime.ns),
+                     rate=displacement_rate_m_per_s, group=group_events)
+
+
+def _assemble(results: list[tuple[pd.DataFrame, dict[str, Any]]], s: Detection, *,
+              record_start_ns: int, rate: float | None, group: Any) -> pd.DataFrame:
+    """The blocks' rows as one catalog, numbered and grouped as ``detect`` does."""
+    frames = [f for f, _ in results]
+    nonempty = [f for f in frames if len(f)] or frames[:1]
+    cat = pd.concat(nonempty, ignore_index=True)
+    cat = cat.sort_values(["onset_ns", "trace_id"], kind="stable", ignore_index=True)
+    cat["hit_id"] = np.arange(len(cat), dtype=np.int64)
+    cat["event_id"] = np.full(len(cat), -1, dtype=np.int64)
+    cat["onset_s"] = (cat["onset_ns"].to_numpy() - record_start_ns) / 1e9
+    cat["displacement_m"] = cat["onset_s"] * rate if rate is not None else np.nan
+    attrs = dict(results[0][1])  # block 0 starts at the record's start: the serial attrs
+    attrs.pop("event_window_s", None)
+    cat.attrs = attrs
+    if s.event_window_s is not None:
+        cat = group(cat, window_s=s.event_window_s)
+    return cat
