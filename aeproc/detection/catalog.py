@@ -443,10 +443,13 @@ def _load_csv(path: Path) -> pd.DataFrame:
     side = sidecar_path(path)
     if side.is_file():
         return _load_csv_pair(path, side)
-    with open(path, encoding="utf-8", newline="") as fh:
-        head = fh.readline()
-        if head.startswith(_LEGACY_CSV):  # the layout before the sidecar
-            return _read_csv_table(fh, json.loads(head[len(_LEGACY_CSV) :]), path)
+    try:
+        with open(path, encoding="utf-8", newline="") as fh:
+            head = fh.readline()
+            if head.startswith(_LEGACY_CSV):  # the layout before the sidecar
+                return _read_csv_table(fh, json.loads(head[len(_LEGACY_CSV) :]), path)
+    except UnicodeDecodeError as exc:
+        raise FormatError(f"{str(path)!r} is not a readable CSV table: {exc}") from None
     warnings.warn(f"{str(path)!r} has no sidecar {side.name!r}: read as a plain table (dtypes "
                   "guessed, no settings or inputs in attrs, not checked for truncation)",
                   stacklevel=3)  # fmt: skip

@@ -142,7 +142,8 @@ class _Pass:
             if bad.any():
                 i = int(np.flatnonzero(bad)[0])
                 raise AeprocError(f"{name} holds a non-finite sample at index {lo + i}: "
-                                  f"{block[i]!r}; samples must be finite (remove or mask them)")
+                                  f"{float(block[i])}; samples must be finite (remove or "
+                                  "mask them)")
         hi = int(st[k.S_I])
         if hi == n and n and st[k.S_SAME]:
             raise AeprocError(f"{name} has zero variance (all {n} samples equal "
