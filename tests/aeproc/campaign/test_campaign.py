@@ -1,7 +1,7 @@
 """Campaigns on dask.distributed: serial-equal catalogs, resume, kill + restart, failures.
 
-One 2-worker LocalCluster serves the whole module; the experiments are the small stick-slip
-recordings of tests/aeproc/_experiment_fixture.py (6 s each), so a task takes ~1-2 s.
+One 2-worker LocalCluster (conftest.py) serves the session; the experiments are the small
+stick-slip recordings of tests/aeproc/_experiment_fixture.py (6 s each), so a task takes ~1-2 s.
 The independent truth of the catalog tests is :func:`aeproc.pipeline.process` run here,
 serially, in this process, on the same experiment files and settings.
 """
@@ -52,14 +52,6 @@ min_drop_Pa = 150.0
 fields = {grain_size_m = 1e-3, material = "glass"}
 """
 
-
-@pytest.fixture(scope="module")
-def client():
-    from distributed import Client, LocalCluster
-
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                      dashboard_address=None) as cluster, Client(cluster) as c:
-        yield c
 
 
 def _make(root: Path, names=NAMES, text=CAMPAIGN) -> Path:

@@ -1,6 +1,6 @@
 """Ensembles on the campaign engine: worker-count independence, resume, aggregates, theory.
 
-One 2-worker LocalCluster (processes) serves the module; the "1 worker" cluster is an
+One 2-worker LocalCluster (processes, conftest.py) serves the session; the "1 worker" cluster is an
 in-process one (threads), cheap to start. The independent truths: ``simulate`` called here
 with ``SeedSequence(base).spawn(n)[i]`` (the documented seeds), numpy-free sums for the
 aggregates, and the renewal-theory predictions of models/shear_zone/renewal.py.
@@ -24,15 +24,6 @@ FBM = {"kind": "fbm", "name": "fbm-m", "seeds": 8, "base_seed": 7,
        "fbm": {"N": 400, "eps_max": 4.0, "strain_points": 41, "energy_window": [2.0, 4.0]},
        "grid": {"m": [2.0, 3.0]}}
 
-
-@pytest.fixture(scope="module")
-def client():
-    from distributed import Client, LocalCluster
-
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                      dashboard_address=None, silence_logs=logging.ERROR) as cluster, \
-            Client(cluster) as c:
-        yield c
 
 
 @pytest.fixture(scope="module")

@@ -11,8 +11,6 @@ than a block (no quiet point: the merged block).
 
 from __future__ import annotations
 
-import logging
-
 import numpy as np
 import pandas as pd
 import pytest
@@ -59,15 +57,6 @@ def _assert_serial(split: pd.DataFrame, serial: pd.DataFrame) -> None:
     pd.testing.assert_frame_equal(split, serial, check_exact=True)  # exact: no tolerance
     assert split.attrs == serial.attrs
 
-
-@pytest.fixture(scope="module")
-def client():
-    from distributed import Client, LocalCluster
-
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                      dashboard_address=None, silence_logs=logging.ERROR) as cluster, \
-            Client(cluster) as c:
-        yield c
 
 
 @pytest.fixture(scope="module")
