@@ -64,10 +64,20 @@ class CampaignResult:
 
     def text(self) -> str:
         """The end summary: ran / skipped / failed (with the reasons)."""
-        lines = [f"campaign {self.name}: {len(self.ran)} ran, {len(self.skipped)} skipped "
-                 f"(done), {len(self.failed)} failed -> {self.out_dir}"]
-        lines += [f"  failed: {k}: {v}" for k, v in sorted(self.failed.items())]
-        return "\n".join(lines)
+        return summary_text("campaign", self)
+
+
+def summary_text(kind: str, result: Any, *, key_chars: int | None = None) -> str:
+    """The end summary of a campaign or an ensemble: ran / skipped / failed, with reasons.
+
+    ``result`` has ``name``, ``out_dir``, ``ran``, ``skipped`` and ``failed`` (key -> one-line
+    reason); ``key_chars`` shortens long keys (an ensemble's run hashes) in the list.
+    """
+    r = result
+    lines = [f"{kind} {r.name}: {len(r.ran)} ran, {len(r.skipped)} skipped (done), "
+             f"{len(r.failed)} failed -> {r.out_dir}"]
+    lines += [f"  failed: {k[:key_chars]}: {v}" for k, v in sorted(r.failed.items())]
+    return "\n".join(lines)
 
 
 def _specs(c: Campaign, out: Path) -> list[TaskSpec]:

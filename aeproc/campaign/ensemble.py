@@ -60,6 +60,7 @@ from typing import Any, Literal
 
 import numpy as np
 
+from aeproc.campaign.engine import summary_text
 from aeproc.core._toml import read_toml
 from aeproc.core._util import atomic_path, get_logger
 from aeproc.core._version import __version__
@@ -443,10 +444,7 @@ class EnsembleResult:
 
     def text(self) -> str:
         """The end summary: ran / skipped / failed (with the reasons)."""
-        lines = [f"ensemble {self.name}: {len(self.ran)} ran, {len(self.skipped)} skipped "
-                 f"(done), {len(self.failed)} failed -> {self.out_dir}"]
-        lines += [f"  failed: {k[:16]}: {v}" for k, v in sorted(self.failed.items())]
-        return "\n".join(lines)
+        return summary_text("ensemble", self, key_chars=16)
 
 
 def run_ensemble(ensemble: Ensemble | str | os.PathLike[str], out_dir: str | os.PathLike[str],
