@@ -100,9 +100,8 @@ class _SegHits:
         return np.asarray(onset_ns_from(self.seg.stats.starttime.ns, onset, fs=self.fs),
                           dtype=np.int64).reshape(-1)
 
-    def frame(self, rows: np.ndarray | None = None, *, one_batch: bool = False) -> pd.DataFrame:
-        """The catalog rows (before :func:`_assemble`) of all hits or of ``rows``
-        (``one_batch``: measured as one feature batch, :func:`feature_batches`)."""
+    def frame(self, rows: np.ndarray | None = None) -> pd.DataFrame:
+        """The catalog rows (before :func:`_assemble`) of all hits or of ``rows``."""
         def take(v: np.ndarray) -> np.ndarray:
             return v if rows is None else v[rows]
 
@@ -111,8 +110,6 @@ class _SegHits:
             end=self.w.end[rows])
         x, kw = self.seg.data, {"fs": self.fs, "gain_dB": self.gain_dB,
                                 "features": self.features, "name": self.name}
-        if one_batch:
-            kw["batch_samples"] = len(x) + 1
         if self.levels is None:
             f = hit_features(x, w, threshold_V=self.threshold_V, **kw)
         else:  # counts at each hit's own window's threshold

@@ -18,10 +18,9 @@ bit. What a hit's results depend on outside its superblock is carried:
   hits. The hits not yet final (the last group of the run: its limit, the next hit, is not
   known yet) wait for the next superblock; ``tail_energies(..., prev_end=)`` starts the run
   after the previous hit. Onsets re-picked after a join see the previous final hit.
-- **Features**: a hit's features can differ in the last bit with the batch it is measured
-  in (:func:`aeproc.detection.features.feature_batches`), so the hits are measured in the
-  whole call's batches: a batch is measured once the next hit shows it complete (the
-  batches' running maximum of each hit's last sample is carried).
+- **Features**: a hit's features depend only on its own samples and the settings, not on
+  the batch it is measured in (tested in ``tests/aeproc/detection/test_features_batches.py``),
+  so each superblock's final hits are measured together, nothing carried.
 - **Order**: each trace's rows come in time order; the traces' streams are merged by
   ``(onset_ns, trace_id)``, the key of the whole frame's stable sort; hit and event ids
   (:func:`aeproc.detection.catalog.group_events`' rule) are counted on the way.
@@ -52,7 +51,6 @@ from aeproc.detection._run import (
 from aeproc.detection._seghits import _aic_kw, _merge, _repick, _SegPlan
 from aeproc.detection.aic import aic_onsets
 from aeproc.detection.catalog import group_events
-from aeproc.detection.features import _need_end, hit_features, spectrum_convention
 from aeproc.detection.hits import HitWindows, find_peaks, iter_threshold_hits, seconds_to_samples
 from aeproc.detection.tails import TAIL_COLUMNS, tail_energies
 
@@ -299,13 +297,11 @@ class _SegState:
         self.aic_kw = _aic_kw(s, p.fs)
         self.n_pdt = seconds_to_samples("pdt_s", s.hits.pdt_s, p.fs, minimum=1)
         self.merge = _merge(s)
-        self.conv = spectrum_convention(p.features)
         self.pend, self.pend_aic = HitWindows.empty(), np.empty(0, dtype=np.int64)
         self.prev_pre: HitWindows | None = None  # the last pre-merge hit seen
         self.prev_end = -1  # the last crossing of the hit before self.pend
         self.prev_post: HitWindows | None = None  # the last final hit
         self.ready: list[tuple[HitWindows, np.ndarray, dict[str, np.ndarray]]] = []
-        self.hi_max = _NEVER  # running maximum of the measured hits' last sample + 1
         self.n_hits = self.n_capped = self.covered = self.joined = 0
 
     def add(self, w: HitWindows) -> None:
@@ -357,25 +353,17 @@ class _SegState:
         return _repick(self.x, w1, aic1, b1, kept1, self.aic_kw, self.p.name)[1:]
 
     def features(self, last: bool) -> list[pd.DataFrame]:
-        """The rows of the complete feature batches of the final hits (all, at the end)."""
+        """The rows of the final hits waiting (``last`` is kept for the caller's symmetry:
+        every final hit is measured now, in the features' own bounded batches, since a hit's
+        features do not depend on the batch it is measured in)."""
         if not self.ready:
             return []
         w = HitWindows.concat([r[0] for r in self.ready])
         aic = np.concatenate([r[1] for r in self.ready])
         cols = {c: np.concatenate([r[2][c] for r in self.ready]) for c in self.ready[0][2]}
-        need_end = _need_end(w, self.conv, len(self.x))
-        batches = _batches(w, need_end, self.hi_max, last)
+        self.ready = []
         aic_onset = self.s.picking.onset == "aic"
-        frames = [self.p.hits(_take(w, k0, k1), aic[k0:k1],
-                              {c: v[k0:k1] for c, v in cols.items()},
-                              aic_onset=aic_onset).frame(one_batch=True)
-                  for k0, k1 in batches]
-        used = batches[-1][1] if batches else 0
-        if used:
-            self.hi_max = max(self.hi_max, int(need_end[:used].max()))
-        self.ready = ([(_take(w, used), aic[used:], {c: v[used:] for c, v in cols.items()})]
-                      if used < len(w) else [])
-        return frames
+        return [self.p.hits(w, aic, cols, aic_onset=aic_onset).frame()]
 
     def finish(self) -> None:
         """The segment's log line and warnings (as the whole segment's)."""
@@ -387,30 +375,3 @@ class _SegState:
                      n=len(self.x), name=p.name, transient=p.transient)
 
 
-def _batches(w: HitWindows, need_end: np.ndarray, hi_max: int, last: bool
-             ) -> list[tuple[int, int]]:
-    """The complete feature batches of hits that follow the measured ones (``hi_max``: the
-    running maximum of the measured hits' ``need_end``): the hits ``k0:k1`` of
-    :func:`aeproc.detection.features.feature_batches` on all the segment's hits, counted
-    from the first hit of ``w``. A batch that reaches the last hit is complete only
-    at the segment's end (``last``): the next hit might join it."""
-    out: list[tuple[int, int]] = []
-    n = len(w)
-    if not n:
-        return out
-    budget = int(hit_features.__kwdefaults__["batch_samples"])  # the whole call's batches
-    lo_all = np.maximum(np.minimum(w.start, w.trigger - 1), 0)
-    hi_all = np.maximum.accumulate(np.maximum(need_end, hi_max))
-    copied = np.cumsum(2 * (need_end - w.start))
-    k0 = 0
-    while k0 < n:
-        lo = int(lo_all[k0])
-        k1 = int(np.searchsorted(hi_all, lo + budget, side="right"))
-        base = int(copied[k0 - 1]) if k0 else 0
-        k1 = min(k1, int(np.searchsorted(copied, base + budget, side="right")))
-        k1 = max(k1, k0 + 1)
-        if k1 >= n and not last:
-            break
-        out.append((k0, min(k1, n)))
-        k0 = k1
-    return out

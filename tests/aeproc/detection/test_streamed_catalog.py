@@ -309,43 +309,6 @@ def test_streamed_event_ids_are_group_events_of_the_whole():
     assert (np.diff(ref) == 0).sum() > 100  # events of several hits, some across the cuts
 
 
-def test_streamed_feature_batches_are_those_of_the_whole_call(monkeypatch):
-    """The batches found a run of hits at a time (the running end carried) are
-    feature_batches of all hits. The windows overlap (a long window reaching past the next
-    ones' ends: not what a detector gives, where each hit's last sample read follows the
-    previous one's, but what makes the carried maximum matter), with 4096-sample spectra
-    (Vallen)."""
-    from aeproc.detection._streaming import _batches
-    from aeproc.detection.features import _need_end, feature_batches, spectrum_convention
-    from aeproc.settings.detection import Features
-
-    monkeypatch.setitem(hit_features.__kwdefaults__, "batch_samples", 20_000)  # the budget
-    rng = np.random.default_rng(12)
-    feat = Features(spectrum_preset="vallen")
-    # some windows longer than the batch budget (20 000): their end is carried past the
-    # next batches' budgets, which then hold one hit each
-    length = np.where(rng.random(400) < 0.1, 30_000, rng.integers(10, 300, 400))
-    trig = np.cumsum(rng.integers(50, 400, 400)).astype(np.int64)
-    end = trig + length - 1
-    w = HitWindows(start=np.maximum(trig - 500, 0), trigger=trig, peak=trig, end=end)
-    n_x = int(end[-1]) + 10
-    need_end = _need_end(w, spectrum_convention(feat), n_x)
-    assert (np.diff(need_end) < 0).any()  # the carried maximum matters
-    ref = feature_batches(w, n_x=n_x, features=feat, batch_samples=20_000)
-    got, k0, hi_max = [], 0, np.iinfo(np.int64).min
-    arrivals = np.r_[np.sort(rng.choice(np.arange(1, 400), 30, replace=False)), 400]
-    for a in arrivals.tolist():  # hits 0:a are known; the batches complete so far
-        sub = HitWindows(start=w.start[k0:a], trigger=w.trigger[k0:a], peak=w.peak[k0:a],
-                         end=w.end[k0:a])
-        b = _batches(sub, need_end[k0:a], hi_max, a == 400)
-        got += [(k0 + i, k0 + j) for i, j in b]
-        if b:
-            hi_max = max(hi_max, int(need_end[k0:k0 + b[-1][1]].max()))
-            k0 += b[-1][1]
-    assert len(ref) > 20
-    assert got == ref
-
-
 @pytest.mark.parametrize("ext", FORMATS)
 def test_writer_with_the_count_unknown_until_the_end(tmp_path, ext):
     """n_rows=None: the count is the rows written (Parquet from its spooled row groups);
