@@ -466,7 +466,7 @@ def trace_spectra(
     pre = round(positive("pretrigger_s", pretrigger_s, allow_zero=True) * fs)
     if n < 1:
         raise AeprocError(f"window_s={window_s} is shorter than one sample at {fs:g} Hz")
-    on = np.asarray(onset_sample, dtype=np.int64)
+    on = np.asarray(onset_sample)  # event_spectra refuses fractional onsets (no silent cut)
     try:
         freqs, amps = event_spectra(
             trace.data, on, fs=fs, n_samples=n, pretrigger_samples=pre, nfft=nfft,

@@ -294,3 +294,17 @@ def test_empty_and_mismatched_inputs():
         average_spectrum([0.0, 1.0], np.empty((0, 2)))
     with pytest.raises(AeprocError, match="finite and > 0 inside the search band"):
         spectral_peaks([0.0, 1.0, 2.0, 3.0], [1.0, np.nan, 1.0, 1.0])
+
+
+def test_trace_spectra_refuses_fractional_onsets_and_takes_integral_floats():
+    # A fractional onset sample has no frame: it used to be truncated silently to the sample
+    # before (int64 cast), so the spectrum of a different frame was returned. An integral
+    # float (a CSV catalog column read as float) is the same frame as its integer: exact.
+    fs = 1e6
+    x = np.cos(2 * np.pi * 50e3 * np.arange(5000) / fs)
+    tr = Trace(x, header={"sampling_rate": fs})
+    with pytest.raises(AeprocError, match=r"onsets must be integer sample indices"):
+        trace_spectra(tr, [1000.5], window_s=1e-3)
+    a = trace_spectra(tr, np.array([1000.0, 2000.0]), window_s=1e-3)
+    b = trace_spectra(tr, np.array([1000, 2000]), window_s=1e-3)
+    assert np.array_equal(a.amplitudes, b.amplitudes)
