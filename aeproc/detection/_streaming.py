@@ -23,11 +23,23 @@ bit. What a hit's results depend on outside its superblock is carried:
   so each superblock's final hits are measured together, nothing carried.
 - **Order**: each trace's rows come in time order; the traces' streams are merged by
   ``(onset_ns, trace_id)``, the key of the whole frame's stable sort; hit and event ids
-  (:func:`aeproc.detection.catalog.group_events`' rule) are counted on the way.
+  (:func:`aeproc.detection.catalog.group_events`' rule) are counted on the way. A trace's
+  onsets cannot come out of order: its segments are in time order and do not overlap
+  (:func:`aeproc.detection._segments._segments`), and within a segment a hit's onset lies
+  in its AIC window, which starts after the previous hit's end
+  (:func:`aeproc.detection.aic.aic_windows`), or is its trigger. A violation of this
+  invariant is a bug, reported as an error naming the trace (never a wrong catalog).
+- **Columns**: traces whose columns differ (default partial-power bands follow each
+  trace's rate) give the whole frame's union of columns: every part is concatenated after
+  :func:`_template`, the zero-row concatenation of every segment's columns in the whole
+  frame's order, so each part has the union's columns, order and dtypes (pandas' common
+  dtype of a column over all segments; a trace without the column is NaN there, as in the
+  whole frame's ``pd.concat``).
+- **Noise track**: with ``noise_window_s`` and a sigma-based threshold, the threshold
+  detector follows the track block by block (``iter_threshold_hits(threshold_track=)``)
+  and each hit's counts use its own window's threshold, as in the whole frame.
 
-The catalog is assembled whole instead (:func:`aeproc.detection.catalog.save` of
-``detect``) when the traces' columns differ (default bands at different rates), when
-counts follow a noise track's thresholds, or when a trace's onsets come out of order.
+No case falls back to assembling the catalog in memory.
 """
 
 from __future__ import annotations
@@ -39,6 +51,7 @@ import numpy as np
 import pandas as pd
 
 from aeproc.core._util import get_logger
+from aeproc.core.errors import AeprocError
 from aeproc.detection._run import (
     _assemble,
     _attrs,
@@ -50,7 +63,6 @@ from aeproc.detection._run import (
 )
 from aeproc.detection._seghits import _aic_kw, _merge, _repick, _SegPlan
 from aeproc.detection.aic import aic_onsets
-from aeproc.detection.catalog import group_events
 from aeproc.detection.hits import HitWindows, find_peaks, iter_threshold_hits, seconds_to_samples
 from aeproc.detection.tails import TAIL_COLUMNS, tail_energies
 
@@ -70,10 +82,6 @@ SUPERBLOCK_SAMPLES = 1 << 24
 _NEVER = np.iinfo(np.int64).min
 
 
-class _UnorderedError(Exception):
-    """A trace's onsets came out of time order: the catalog is assembled whole."""
-
-
 def write_catalog(data: Stream | Trace, settings: Detection | None, *,
                   output: str | os.PathLike[str], roles: Sequence[str] | None,
                   rate: float | None, chunk_samples: int | None, progress: bool,
@@ -87,52 +95,35 @@ def write_catalog(data: Stream | Trace, settings: Detection | None, *,
     plans = {tid: run.plan(tid, trs) for tid, trs in by_id.items()}
     record_start_ns = min(tr.stats.starttime.ns for trs in by_id.values() for tr in trs)
     attrs = _attrs(s, roles, record_start_ns, rate, run, inputs)
-    every = [p for ps in plans.values() for p in ps]
-    empty = [_empty(p, s) for p in every]
-    whole = (len({tuple(f.columns) for f in empty}) > 1
-             or len({tuple(f.dtypes) for f in empty}) > 1
-             or any(p.levels is not None for p in every))
-    if not whole:
-        try:
-            if s.event_window_s is not None:
-                attrs = {**attrs, "event_window_s": float(s.event_window_s)}
-            tids = sorted(plans)
-            streams = [_trace_rows(run, ps) for ps in plans.values()]
-            events = _Events(s.event_window_s)
-            codes: list[np.ndarray] = []
-            n_rows = 0
-            with CatalogWriter(output, n_rows=None, attrs=attrs) as wr:
-                for frames in _merged(streams):
-                    cat = _assemble(frames, s, record_start_ns, rate)
-                    cat["hit_id"] = np.arange(n_rows, n_rows + len(cat), dtype=np.int64)
-                    cat["event_id"] = events.ids(cat["onset_ns"].to_numpy())
-                    for r0 in range(0, len(cat), max(int(part_rows), 1)):
-                        wr.write(cat.iloc[r0:r0 + max(int(part_rows), 1)])
-                    n_rows += len(cat)
-                    codes.append(pd.Categorical(cat["trace_id"], categories=tids).codes)
-                if not n_rows:  # no hit: one empty part, the whole frame's columns
-                    wr.write(_assemble(empty, s, record_start_ns, rate))
-            code = np.concatenate(codes) if codes else np.empty(0, dtype=np.int8)
-            return _ids(pd.Categorical.from_codes(code, categories=tids), attrs)
-        except _UnorderedError:
-            pass
-    log.info("the catalog is assembled whole (columns differ between traces, a noise "
-             "track's thresholds, or onsets out of order)")
-    return _whole(run, every, s, record_start_ns, rate, output,
-                  _attrs(s, roles, record_start_ns, rate, run, inputs))
-
-
-def _whole(run: _Run, every: list[_SegPlan], s: Detection, record_start_ns: int,
-           rate: float | None, output: Any, attrs: dict[str, Any]) -> pd.DataFrame:
-    """``save(detect(...))``: the whole frame, from the segments' plans."""
-    from aeproc.detection.catalog import save
-
-    cat = _assemble([run.segment(p).frame() for p in every], s, record_start_ns, rate)
-    cat.attrs = attrs
     if s.event_window_s is not None:
-        cat = group_events(cat, window_s=s.event_window_s)
-    save(cat, output)
-    return _ids(cat["trace_id"].to_numpy(dtype=object), cat.attrs)
+        attrs = {**attrs, "event_window_s": float(s.event_window_s)}
+    template = _template([p for ps in plans.values() for p in ps], s)
+    tids = sorted(plans)
+    streams = [_trace_rows(run, tid, ps) for tid, ps in plans.items()]
+    events = _Events(s.event_window_s)
+    codes: list[np.ndarray] = []
+    n_rows, step = 0, max(int(part_rows), 1)
+    with CatalogWriter(output, n_rows=None, attrs=attrs) as wr:
+        for frames in _merged(streams):
+            cat = _assemble([template, *frames], s, record_start_ns, rate)
+            cat["hit_id"] = np.arange(n_rows, n_rows + len(cat), dtype=np.int64)
+            cat["event_id"] = events.ids(cat["onset_ns"].to_numpy())
+            for r0 in range(0, len(cat), step):
+                wr.write(cat.iloc[r0:r0 + step])
+            n_rows += len(cat)
+            codes.append(pd.Categorical(cat["trace_id"], categories=tids).codes)
+        if not n_rows:  # no hit: one empty part, the whole frame's columns
+            wr.write(_assemble([template], s, record_start_ns, rate))
+    code = np.concatenate(codes) if codes else np.empty(0, dtype=np.int8)
+    return _ids(pd.Categorical.from_codes(code, categories=tids), attrs)
+
+
+def _template(every: list[_SegPlan], s: Detection) -> pd.DataFrame:
+    """The whole frame's columns and dtypes, no row: every segment's rows without a hit,
+    concatenated in the whole frame's order (traces, then segments). Concatenated before a
+    part's rows, it gives the part the union of the traces' columns, in the whole frame's
+    order, with pandas' common dtype of each column over all segments (module docstring)."""
+    return pd.concat([_empty(p, s) for p in every], ignore_index=True)
 
 
 def _empty(p: _SegPlan, s: Detection) -> pd.DataFrame:
@@ -143,8 +134,9 @@ def _empty(p: _SegPlan, s: Detection) -> pd.DataFrame:
 
 
 class _Events:
-    """Event ids counted over rows in time order (:func:`group_events`' rule: an event opens
-    at the first hit not yet in one and takes every hit within the window of it)."""
+    """Event ids counted over rows in time order
+    (:func:`aeproc.detection.catalog.group_events`' rule: an event opens at the first hit
+    not yet in one and takes every hit within the window of it)."""
 
     def __init__(self, window_s: float | None) -> None:
         self.window_ns = None if window_s is None else round(float(window_s) * 1e9)
@@ -169,16 +161,22 @@ class _Events:
         return out
 
 
-def _trace_rows(run: _Run, plans: list[_SegPlan]) -> Iterator[list[pd.DataFrame]]:
+def _trace_rows(run: _Run, tid: str, plans: list[_SegPlan]) -> Iterator[list[pd.DataFrame]]:
     """One trace's catalog rows (before :func:`_assemble`), segment after segment, a
-    superblock at a time; onsets out of time order raise :class:`_UnorderedError`."""
+    superblock at a time, in time order (the invariant of the module docstring, checked:
+    its violation is an :class:`~aeproc.core.errors.AeprocError` naming the trace)."""
     last = _NEVER
     for p in plans:
         for frames in _segment_rows(run, p):
             for f in frames:
                 t = f["onset_ns"].to_numpy()
                 if len(t) and (t[0] < last or (np.diff(t) < 0).any()):
-                    raise _UnorderedError
+                    k = int(np.flatnonzero(np.diff(np.r_[last, t]) < 0)[0])
+                    raise AeprocError(
+                        f"trace {tid}: hit onsets out of time order in the streamed "
+                        f"catalog (onset_ns {int(np.r_[last, t][k + 1])} after "
+                        f"{int(np.r_[last, t][k])}); this is a bug in aeproc, please report "
+                        "it (the in-memory detect() orders such rows)")
                 last = int(t[-1]) if len(t) else last
             yield frames
 
@@ -227,7 +225,8 @@ def _superblocks(run: _Run, p: _SegPlan) -> Iterator[tuple[bool, HitWindows]]:
     if s.method == "threshold":
         steps = iter_threshold_hits(
             x, s.hits.with_options(threshold_V=p.tt.threshold_V), fs=fs,
-            chunk_samples=run.chunk_samples, progress=run.progress, name=p.name)
+            chunk_samples=run.chunk_samples, progress=run.progress, name=p.name,
+            threshold_track=p.levels)
     else:
         steps = _stalta_steps(run, p)
     mark, got = 0, []
