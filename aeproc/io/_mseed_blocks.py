@@ -1,10 +1,19 @@
 """MiniSEED decoded in chunks of records, into scratch maps: the eager read's result, bounded.
 
-Compressed (Steim) records cannot be mapped, so :func:`read_in_chunks` hands ObsPy
-:data:`CHUNK_BYTES` of whole records at a time (records have one length per file; the
-length comes from the first record, :func:`obspy.io.mseed.util.get_record_information`)
-and appends each decoded piece to a :class:`aeproc.io._scratch.Spool`. Memory is then one
-chunk of decoded samples plus the pieces' headers, whatever the file's length.
+Compressed (Steim) records cannot be mapped, so :func:`read_in_chunks` hands ObsPy about
+:data:`CHUNK_BYTES` of whole records at a time and appends each decoded piece to a
+:class:`aeproc.io._scratch.Spool`. Memory is then one chunk of decoded samples plus the
+pieces' headers, whatever the file's length.
+
+Records are found by walking the file (:func:`_chunks`): each record's length is read from
+its own blockette 1000 (``2**exponent`` bytes; the header's byte order told from its
+start year and day, as libmseed does), so a file whose records have several lengths (files
+of different record lengths concatenated, a logger that changed its setting) is read in
+chunks like any other. A record without a blockette 1000, or that is not a data record
+(``D``, ``R``, ``Q`` or ``M`` after six sequence digits), is handed back to the eager reader
+(:class:`NotStreamableError`): libmseed then finds the length by searching for the next
+header, which is not reproduced here. A file whose last record is cut (it ends before
+that record's length) is reported as such (:func:`_cut_message`).
 
 What the eager read (``obspy.read`` of the whole file, then :func:`aeproc.io.mseed._rejoin`)
 gives is kept exactly:
@@ -16,8 +25,7 @@ gives is kept exactly:
   them, and the pieces are joined here too (its own rule, not a copy of it).
 - The rejoining of µs-rounded pieces (``rejoin=True``) runs on the same pieces, in file
   order. It sorts pieces by start time, so a file whose pieces of one id are not in time
-  order is handed back to the eager reader (:class:`NotStreamableError`), as is a file whose
-  records do not all have the first record's length or are not all data records.
+  order is handed back to the eager reader (:class:`NotStreamableError`).
 - ``stats.mseed`` ``number_of_records`` counts a joined segment's records and
   ``filesize`` is the file's, as in the eager read.
 """
@@ -26,6 +34,7 @@ from __future__ import annotations
 
 import io
 import warnings
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -47,15 +56,114 @@ class NotStreamableError(Exception):
     """The file's layout needs the eager reader (module docstring)."""
 
 
-def _record_ids(chunk: np.ndarray, reclen: int) -> list[bytes]:
-    """The 12 header bytes naming each whole record's source (station … network)."""
-    n = len(chunk) // reclen
-    recs = chunk[: n * reclen].reshape(n, reclen)
-    digits = recs[:, :6]
-    if ((digits < ord("0")) | (digits > ord("9"))).any() or not np.isin(
-            recs[:, 6], list(_DATA_RECORD)).all():
-        raise NotStreamableError("a record that is not a data record of the first one's length")
-    return [bytes(r) for r in recs[:, 8:20]]
+#: The record lengths MiniSEED 2 allows (blockette 1000's exponent 7 … 20, as libmseed).
+_MIN_EXP, _MAX_EXP = 7, 20
+_HEADER_BYTES = 48
+
+
+def _record_length(mm: Any, pos: int, size: int) -> tuple[int, tuple[Any, ...]] | None:
+    """The length of the record at byte ``pos`` from its blockette 1000, and the header
+    bytes that gave it (:func:`_same_layout`); None when fewer than the fixed header's 48
+    bytes remain (a cut header). ``mm`` is a buffer of the file's bytes.
+
+    Raises :class:`NotStreamableError` for a record that is not a data record or has no
+    blockette 1000 (module docstring).
+    """
+    if size - pos < _HEADER_BYTES:
+        return None
+    h = bytes(mm[pos:pos + _HEADER_BYTES])
+    if not h[:6].isdigit() or h[6] not in _DATA_RECORD:
+        raise NotStreamableError(f"the record at byte {pos} is not a data record")
+    big = _big_endian(int.from_bytes(h[20:22], "big"), int.from_bytes(h[22:24], "big"))
+    order = "big" if big else "little"
+    nxt, n_blk = int.from_bytes(h[46:48], order), h[39]
+    chain = []  # the offsets of the blockettes read, up to blockette 1000
+    for _ in range(n_blk):
+        if nxt < _HEADER_BYTES or pos + nxt + 8 > size:
+            break
+        b = bytes(mm[pos + nxt:pos + nxt + 8])
+        chain.append(nxt)
+        if int.from_bytes(b[0:2], order) == 1000:
+            exp = b[6]
+            if not _MIN_EXP <= exp <= _MAX_EXP:
+                break
+            return 1 << exp, (big, h[39], h[46:48], tuple(chain))
+        nxt = int.from_bytes(b[2:4], order)
+        if not nxt:
+            break
+    raise NotStreamableError(f"the record at byte {pos} has no blockette 1000 (record length)")
+
+
+def _big_endian(year: Any, day: Any) -> Any:
+    """libmseed's byte-order test: the start year and day read big-endian are plausible."""
+    return (year >= 1900) & (year <= 2500) & (day >= 1) & (day <= 366)
+
+
+def _same_layout(mm: Any, pos: int, n: int, k: int, layout: tuple[Any, ...]) -> int:
+    """How many of the ``k`` records of ``n`` bytes from ``pos`` (the first one's layout
+    ``layout``, :func:`_record_length`) are data records whose walk reads the same header
+    bytes and finds the same length: the first ``g`` of them are records of ``n`` bytes, as
+    the record-by-record walk finds (vectorised, the usual file of one record length)."""
+    big, n_blk, first, chain = layout
+    if k <= 1 or chain[-1] + 8 > n:  # (a blockette read past the record: one at a time)
+        return min(k, 1)
+    r = np.frombuffer(mm[pos:pos + k * n], dtype=np.uint8).reshape(k, n)
+    ok = ((r[:, :6] >= ord("0")) & (r[:, :6] <= ord("9"))).all(axis=1)
+    ok &= np.isin(r[:, 6], list(_DATA_RECORD))
+    year = r[:, 20].astype(np.int64) * 256 + r[:, 21]
+    day = r[:, 22].astype(np.int64) * 256 + r[:, 23]
+    ok &= _big_endian(year, day) == big
+    ok &= r[:, 39] == n_blk
+    ok &= (r[:, 46:48] == np.frombuffer(first, dtype=np.uint8)).all(axis=1)
+    for off in chain:  # each blockette's type and next offset, and blockette 1000's length
+        ok &= (r[:, off:off + 4] == r[0, off:off + 4]).all(axis=1)
+    ok &= r[:, chain[-1] + 6] == r[0, chain[-1] + 6]
+    bad = np.flatnonzero(~ok)
+    return int(bad[0]) if len(bad) else k
+
+
+class _Chunk:
+    """Whole records ``lo … hi`` of the file, with each record's offset in the chunk."""
+
+    def __init__(self, lo: int, starts: list[int], hi: int) -> None:
+        self.lo, self.hi = lo, hi
+        self.starts = starts  # record starts, relative to lo
+        self.ends = [*starts[1:], hi - lo]
+
+    def records(self, chunk: np.ndarray) -> list[np.ndarray]:
+        return [chunk[a:b] for a, b in zip(self.starts, self.ends, strict=True)]
+
+
+def _chunks(mm: Any, size: int, chunk_bytes: int) -> Iterator[_Chunk | str]:
+    """Consecutive whole records of about ``chunk_bytes`` (a chunk ends with the first
+    record that reaches ``chunk_bytes`` past its start); the last item is the message of a
+    cut last record (a str) when the file ends inside one. Each record's length is read
+    from its header; the records that follow with the same layout are taken at once."""
+    buf = memoryview(np.asarray(mm)) if size else memoryview(b"")
+    try:
+        pos, lo, starts, last_len = 0, 0, [], None
+        while pos < size:
+            got = _record_length(buf, pos, size)
+            n = None if got is None else got[0]
+            if n is None or pos + n > size:
+                if starts:
+                    yield _Chunk(lo, starts, pos)
+                # a header cut under 48 bytes has no length: the previous record's is named
+                yield _cut_message(size - pos, n if n is not None else last_len, at=pos)
+                return
+            assert got is not None
+            need = -(-(lo + chunk_bytes - pos) // n)  # records until the chunk is full
+            g = _same_layout(buf, pos, n, max(1, min(need, (size - pos) // n)), got[1])
+            starts.extend(range(pos - lo, pos - lo + g * n, n))
+            pos += g * n
+            last_len = n
+            if pos - lo >= chunk_bytes:
+                yield _Chunk(lo, starts, pos)
+                lo, starts = pos, []
+        if starts:
+            yield _Chunk(lo, starts, pos)
+    finally:
+        buf.release()
 
 
 def _obspy_id(raw: bytes) -> str:
@@ -116,31 +224,28 @@ def read_in_chunks(path: Path, *, rejoin: bool, resolution_ns: int,
     n_pieces : list of int
         For each trace, how many eager pieces it joins (``rejoin`` notes it).
     """
-    from obspy.io.mseed.util import get_record_information
-
     from aeproc.core._pages import release
 
     size = path.stat().st_size
-    reclen = int(get_record_information(str(path))["record_length"])
-    per = max(1, CHUNK_BYTES // reclen) * reclen
     runs: dict[str, list[_Run]] = {}
     last_rec: dict[bytes, bytes] = {}  # id bytes → raw last record before the boundary
     messages: list[str] = []
-    mm = np.memmap(path, dtype=np.uint8, mode="r")
+    mm = np.memmap(path, dtype=np.uint8, mode="r") if size else np.empty(0, np.uint8)
     try:
-        for lo in range(0, size, per):
-            chunk = np.asarray(mm[lo:lo + per])
-            ids = _record_ids(chunk, reclen)
-            if not ids:  # only the start of a record: the file is cut there
-                messages.append(f"truncated record at byte {lo} of {size}")
+        for c in _chunks(mm, size, CHUNK_BYTES):
+            if isinstance(c, str):
+                messages.append(c)
                 break
+            chunk = np.asarray(mm[c.lo:c.hi])
+            recs = c.records(chunk)
+            ids = [bytes(r[8:20]) for r in recs]
             with warnings.catch_warnings(record=True) as caught:
                 warnings.simplefilter("always")
                 st = _decode(chunk.tobytes())
             messages += [str(w.message) for w in caught]
-            first_in_chunk: dict[str, bytes] = {}
-            for k, raw in enumerate(ids):
-                first_in_chunk.setdefault(_obspy_id(raw), chunk[k * reclen:(k + 1) * reclen])
+            first_in_chunk: dict[str, np.ndarray] = {}
+            for raw, r in zip(ids, recs, strict=True):
+                first_in_chunk.setdefault(_obspy_id(raw), r)
             seen: set[str] = set()
             for tr in st:
                 cont = False
@@ -151,12 +256,10 @@ def read_in_chunks(path: Path, *, rejoin: bool, resolution_ns: int,
                 seen.add(tr.id)
                 _place(runs, tr, cont=cont, rejoin=rejoin, resolution_ns=resolution_ns,
                        min_bytes=min_bytes)
-            for k, raw in enumerate(ids):
-                last_rec[raw] = chunk[k * reclen:(k + 1) * reclen].tobytes()
-            del st, chunk
+            for raw, r in zip(ids, recs, strict=True):
+                last_rec[raw] = r.tobytes()
+            del st, chunk, recs
             release(mm)
-        if size % reclen:  # every record had the first one's length: the last is cut
-            messages.append(_cut_message(size, reclen))
     except BaseException:
         for rs in runs.values():
             for r in rs:
@@ -168,36 +271,34 @@ def read_in_chunks(path: Path, *, rejoin: bool, resolution_ns: int,
     return [r.trace(size) for r in out], messages, [r.pieces for r in out]
 
 
-def _cut_message(size: int, reclen: int) -> str:
-    return (f"truncated: the file ends {size % reclen} bytes into a {reclen}-byte record "
-            f"(libmseed skips such a record silently when it holds 128 bytes or more)")
+def _cut_message(remaining: int, reclen: int | None, *, at: int) -> str:
+    if reclen is None:
+        return (f"truncated: the file ends {remaining} bytes into its first record, before "
+                "the record's length")
+    return (f"truncated: the file ends {remaining} bytes into a {reclen}-byte record at byte "
+            f"{at} (libmseed skips such a record silently when it holds 128 bytes or more)")
 
 
 def cut_inside_record(path: Path) -> str | None:
-    """Why ``path`` ends inside a record, if all its records have the first one's length.
-
-    None when the file is a whole number of records, or when its records have several
-    lengths (then only libmseed's own warnings can tell).
-    """
-    from obspy.io.mseed.util import get_record_information
-
+    """Why ``path`` ends inside a record (records of any lengths), or None when it ends at
+    a record's end or its records cannot be walked (then only libmseed's own warnings can
+    tell: :class:`NotStreamableError`)."""
     from aeproc.core._pages import release
 
     size = path.stat().st_size
-    reclen = int(get_record_information(str(path))["record_length"])
-    if size % reclen == 0:
+    if not size:
         return None
-    per = max(1, CHUNK_BYTES // reclen) * reclen
     mm = np.memmap(path, dtype=np.uint8, mode="r")
     try:
-        for lo in range(0, size - size % reclen, per):
-            _record_ids(np.asarray(mm[lo:min(lo + per, size - size % reclen)]), reclen)
+        for c in _chunks(mm, size, CHUNK_BYTES):
+            if isinstance(c, str):
+                return c
             release(mm)
     except NotStreamableError:
         return None
     finally:
         del mm
-    return _cut_message(size, reclen)
+    return None
 
 
 def _raw_id(obspy_id: str, known: dict[bytes, bytes]) -> bytes | None:

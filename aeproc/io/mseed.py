@@ -178,10 +178,10 @@ def read_mseed(path: str | os.PathLike[str], *, rejoin: bool = True,
         recording: MiniSEED stores no total length.
     lazy : bool
         Decode the records in chunks into read-only scratch maps (default; memory does not
-        grow with the file, :mod:`aeproc.io._mseed_blocks`), with the samples and headers
-        of the eager read. ``False``, any ``**kwargs``, or a file whose layout needs it
-        (records of several lengths, pieces of one id out of time order) read the whole
-        file at once.
+        grow with the file, :mod:`aeproc.io._mseed_blocks`; records of any lengths), with
+        the samples and headers of the eager read. ``False``, any ``**kwargs``, or a file
+        whose layout needs it (a record without a blockette 1000 or that is not a data
+        record, pieces of one id out of time order) read the whole file at once.
     **kwargs
         Passed to :func:`obspy.read`.
 

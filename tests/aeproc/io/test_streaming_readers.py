@@ -12,6 +12,8 @@ inside the traces.
 
 from __future__ import annotations
 
+import contextlib
+import hashlib
 import os
 import warnings
 
@@ -207,3 +209,135 @@ def test_npy_columns_of_a_c_ordered_array_go_to_scratch_maps(tmp_path, rng, maps
         assert np.array_equal(a.data, two[:, k])  # bit for bit
         assert a.stats == b.stats
     assert not any(maps.iterdir())
+
+
+def _concat_files(tmp_path, name, parts):
+    """One file of the bytes of MiniSEED files written with different record lengths."""
+    out = tmp_path / name
+    out.write_bytes(b"".join(p.read_bytes() for p in parts))
+    return out
+
+
+def _written(tmp_path, name, st, reclen, enc="STEIM2", byteorder=">"):
+    p = tmp_path / name
+    st.write(str(p), format="MSEED", encoding=enc, reclen=reclen, byteorder=byteorder)
+    return p
+
+
+@pytest.mark.parametrize("rejoin", [True, False])
+def test_mseed_records_of_several_lengths_are_read_in_chunks(tmp_path, rng, maps, rejoin,
+                                                             monkeypatch):
+    """512-, 256- and 4096-byte records in one file (three continuous pieces of one id, a
+    second id and a little-endian part): read in chunks (the eager reader is never
+    called), the eager read's samples and headers bit for bit."""
+    import aeproc.io.mseed as mseed
+
+    whole = _trace(1e6, 30_000, rng)
+    t0 = whole.stats.starttime
+    pieces = [whole.slice(t0, t0 + 0.01 - 1e-6), whole.slice(t0 + 0.01, t0 + 0.02 - 1e-6),
+              whole.slice(t0 + 0.02, None)]
+    assert sum(len(t.data) for t in pieces) == 30_000
+    files = [_written(tmp_path, "a.mseed", Stream([pieces[0]]), 512),
+             _written(tmp_path, "b.mseed", Stream([pieces[1]]), 256),
+             _written(tmp_path, "c.mseed", Stream([pieces[2]]), 4096),
+             _written(tmp_path, "d.mseed", Stream([_trace(1e6, 5000, rng, cha="HHN")]), 1024,
+                      byteorder="<")]
+    p = _concat_files(tmp_path, "mixed.mseed", files)
+    before = hashlib.sha256(p.read_bytes()).hexdigest()
+    eager = read_mseed(p, rejoin=rejoin, lazy=False)
+
+    def no_eager(*a, **k):
+        raise AssertionError("the whole-file reader was used")
+
+    monkeypatch.setattr(mseed, "obspy_read_mseed", no_eager)
+    lazy = read_mseed(p, rejoin=rejoin)
+    _same(lazy, eager)
+    # the three pieces of one id are one continuous trace (libmseed joins them)
+    assert [tr.stats.npts for tr in lazy] == [30_000, 5000]
+    np.testing.assert_array_equal(lazy[0].data, whole.data)  # exact integers
+    assert not any(maps.iterdir())
+    assert hashlib.sha256(p.read_bytes()).hexdigest() == before  # the input untouched
+
+
+@pytest.mark.parametrize("extra", [20, 100, 300])
+def test_mseed_of_several_lengths_cut_inside_its_last_record(tmp_path, rng, maps, extra):
+    """A file of 512- then 4096-byte records cut ``extra`` bytes into a 4096-byte record
+    (under the 48-byte header, under and over libmseed's 128-byte minimum): an error naming
+    the file by default, the intact records with allow_truncated, as the eager read."""
+    a = _written(tmp_path, "a.mseed", Stream([_trace(1e6, 8000, rng)]), 512)
+    b = _written(tmp_path, "b.mseed", Stream([_trace(1e6, 8000, rng, off_ns=10**9)]), 4096)
+    raw = a.read_bytes() + b.read_bytes()
+    cut = tmp_path / f"cut{extra}.mseed"
+    n_keep = len(a.read_bytes()) + 4096
+    cut.write_bytes(raw[:n_keep + extra])
+    with pytest.raises(FormatError, match=rf"^{cut}: the MiniSEED file is cut inside a record "
+                                          rf"\(truncated: the file ends {extra} bytes into a "
+                                          rf"4096-byte record at byte {n_keep} "):
+        read_mseed(cut)
+    with pytest.warns(UserWarning, match="using the intact records"):
+        lazy = read_mseed(cut, allow_truncated=True)
+    with pytest.warns(UserWarning, match="using the intact records"):
+        eager = read_mseed(cut, allow_truncated=True, lazy=False)
+    _same(lazy, eager)
+    assert lazy[0].stats.npts == 8000  # the first file's records whole
+    assert sum(tr.stats.npts for tr in lazy) < 16_000
+
+
+def _blockette_1000_at(rec: bytes) -> int:
+    """The offset of a (big-endian) record's blockette 1000, by its blockette chain."""
+    nxt = int.from_bytes(rec[46:48], "big")
+    while int.from_bytes(rec[nxt:nxt + 2], "big") != 1000:
+        nxt = int.from_bytes(rec[nxt + 2:nxt + 4], "big")
+        assert nxt  # the chain ends: ObsPy always writes a blockette 1000
+    return nxt
+
+
+def test_mseed_record_without_blockette_1000_goes_to_the_whole_file_read(tmp_path, rng,
+                                                                         monkeypatch):
+    """A record whose blockette 1000 is gone (its type overwritten, in the last record)
+    cannot be walked: the whole-file reader is used for that file, and only for it."""
+    import aeproc.io.mseed as mseed
+
+    p = _written(tmp_path, "a.mseed", Stream([_trace(1e6, 3000, rng)]), 512)
+    raw = bytearray(p.read_bytes())
+    last = len(raw) - 512
+    at = last + _blockette_1000_at(bytes(raw[last:]))
+    bad = tmp_path / "bad.mseed"
+    bad.write_bytes(bytes(raw[:at]) + (999).to_bytes(2, "big") + bytes(raw[at + 2:]))
+    mm = np.memmap(bad, dtype=np.uint8, mode="r")
+    assert mseed_blocks._record_length(mm, 0, len(mm))[0] == 512
+    with pytest.raises(mseed_blocks.NotStreamableError, match="no blockette 1000"):
+        mseed_blocks._record_length(mm, last, len(mm))
+    calls = []
+    real = mseed.obspy_read_mseed
+
+    def counted(*a, **k):
+        calls.append(a[0])
+        return real(*a, **k)
+
+    monkeypatch.setattr(mseed, "obspy_read_mseed", counted)
+    read_mseed(p)
+    assert calls == []  # the intact file is walked
+    with contextlib.suppress(FormatError):  # whatever libmseed makes of it: its verdict
+        read_mseed(bad)
+    assert calls == [bad]
+
+
+def test_mseed_walk_finds_every_record_length(tmp_path, rng):
+    """The walk's record starts are the cumulative sums of the lengths each part was written
+    with (closed form: 512-, 256-, 4096-byte records, then 512-byte little-endian ones, whose
+    layout differs from the first part's at the same length), whatever the chunk size."""
+    spec = [(512, ">"), (256, ">"), (4096, ">"), (512, "<")]
+    files = [_written(tmp_path, f"{k}.mseed",
+                      Stream([_trace(1e6, 4000, rng, off_ns=k * 10**9)]), n, byteorder=bo)
+             for k, (n, bo) in enumerate(spec)]
+    p = _concat_files(tmp_path, "mixed.mseed", files)
+    lengths = [n for f, (n, _) in zip(files, spec, strict=True)
+               for _ in range(f.stat().st_size // n)]
+    ref = np.cumsum([0, *lengths[:-1]]).tolist()
+    mm = np.memmap(p, dtype=np.uint8, mode="r")
+    for chunk_bytes in (1, 1000, 5000, 1 << 23):
+        chunks = list(mseed_blocks._chunks(mm, len(mm), chunk_bytes))
+        assert [c.lo + s for c in chunks for s in c.starts] == ref
+        # each chunk ends with the first record that reaches chunk_bytes past its start
+        assert all(c.hi - c.lo >= chunk_bytes > c.starts[-1] for c in chunks[:-1])
