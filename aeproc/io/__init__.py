@@ -148,9 +148,10 @@ def read(path: str | os.PathLike[str], *, format: str | None = None, **kw: Any) 
         Uncompressed HDF5 datasets and ``.npy`` arrays come back as read-only
         :class:`numpy.memmap` samples (nothing is read until used, so a long record
         costs no memory of its own); ``lazy=False`` reads them into memory. TDMS,
-        MiniSEED and Vallen tradb records are decoded in blocks into read-only scratch
-        maps; MISTRAS ``.DTA`` and CSV files are read whole (``docs/formats.md``,
-        "Long records").
+        MiniSEED (records of any lengths) and Vallen tradb records are decoded in blocks
+        into read-only scratch maps, CSV rows are parsed in blocks into them, and MISTRAS
+        ``.DTA`` waveforms are decoded message by message from a map of the file into one
+        (``docs/formats.md``, "Long records").
 
     Raises
     ------

@@ -5,7 +5,8 @@ come from the caller or the experiment file. One column (CSV) or one column of a
 array of shape ``(n_samples, n_channels)`` (``.npy``) becomes one Trace.
 
 - CSV: comma, semicolon, tab or whitespace separated; an optional header row gives the
-  channel names; ``#`` starts a comment. Samples as float64.
+  channel names; ``#`` starts a comment. Samples as float64, read in blocks (memory does
+  not grow with the file: :func:`read_csv`).
 - ``.npy``: loaded without pickle; the stored dtype is kept (float32 stays float32).
 """
 
@@ -14,6 +15,8 @@ from __future__ import annotations
 import csv
 import io
 import os
+import re
+from collections.abc import Iterator
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -21,6 +24,7 @@ import numpy as np
 from aeproc.core._util import atomic_path
 from aeproc.core.errors import AeprocError, FormatError
 from aeproc.io._common import aeproc_meta, common_sampling_rate, existing_file, finalize
+from aeproc.io._scratch import Spool
 from models._checks import positive
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -54,6 +58,50 @@ def _stream(columns: list[np.ndarray], names: list[str], *, fs: float, starttime
     return finalize(Stream(traces), source=path)
 
 
+#: Characters of text decoded at a time, and data rows parsed at a time, by :func:`read_csv`.
+CSV_TEXT_CHARS = 1 << 22
+CSV_BLOCK_ROWS = 1 << 16
+
+#: What :meth:`str.splitlines` ends a line at.
+_LINE_BREAKS = frozenset("\n\r\v\f\x1c\x1d\x1e\x85\u2028\u2029")
+
+
+def _text_lines(path: Any) -> Iterator[list[str]]:
+    """The lines of ``path`` as ``read_text(encoding="utf-8", errors="replace").splitlines()``
+    gives them (blank lines aside), decoded :data:`CSV_TEXT_CHARS` at a time.
+
+    A line cut by a read is carried to the next; a ``\r\n`` cut between two reads gives an
+    extra blank line, which the caller drops as it drops every blank line.
+    """
+    with open(path, encoding="utf-8", errors="replace", newline="") as fh:
+        rest = ""
+        while text := fh.read(CSV_TEXT_CHARS):
+            text = rest + text
+            lines = text.splitlines()
+            rest = lines.pop() if text[-1] not in _LINE_BREAKS else ""
+            yield lines
+        if rest:
+            yield [rest]
+
+
+def _data_lines(path: Any) -> Iterator[list[str]]:
+    """The lines that hold something other than a ``#`` comment, a read at a time."""
+    for lines in _text_lines(path):
+        yield [ln for ln in lines if ln.strip() and not ln.lstrip().startswith("#")]
+
+
+def _loadtxt(lines: list[str], delim: str | None, row0: int) -> np.ndarray:
+    """``np.loadtxt`` of data rows ``row0 …``; an error names the row of the whole file's
+    data rows, as one ``np.loadtxt`` of them all would."""
+    try:
+        return np.loadtxt(io.StringIO("\n".join(lines)), delimiter=delim, ndmin=2,
+                          dtype=np.float64)
+    except ValueError as exc:
+        msg = re.sub(r"at row (\d+)", lambda m: f"at row {int(m.group(1)) + row0}", str(exc),
+                     count=1)
+        raise ValueError(msg) from None
+
+
 def read_csv(
     path: str | os.PathLike[str],
     *,
@@ -81,15 +129,28 @@ def read_csv(
     -------
     obspy.Stream
         One float64 Trace per column; its channel code is the column name.
+
+    Notes
+    -----
+    The file is read in blocks (:data:`CSV_TEXT_CHARS` characters decoded,
+    :data:`CSV_BLOCK_ROWS` rows parsed at a time) and each column is appended to a
+    :class:`aeproc.io._scratch.Spool`: memory does not grow with the file (a long column
+    is a read-only scratch map). The rows are parsed by ``np.loadtxt`` block by block, so
+    the samples are those of one ``np.loadtxt`` of all rows, bit for bit, and so are the
+    errors: a bad row is named by its number among the data rows, a row whose column count
+    differs from the first row's is found at its own row, and the errors found after
+    parsing (columns versus header names, unknown ``columns``) come after every row was
+    parsed, as they did when the file was read whole.
     """
     p = existing_file(path, what="CSV file")
     fs = _rate(sampling_rate_Hz, p)
-    text = p.read_text(encoding="utf-8", errors="replace")
-    lines = [ln for ln in text.splitlines() if ln.strip() and not ln.lstrip().startswith("#")]
-    if not lines:
+    lines = _data_lines(p)
+    later: list[str] = next((ls for ls in lines if ls), [])
+    line0 = later.pop(0) if later else None
+    if line0 is None:
         raise FormatError(f"{p}: no data rows (the file holds only blank or comment lines)")
     try:
-        delim: str | None = csv.Sniffer().sniff(lines[0], delimiters=",;\t ").delimiter
+        delim: str | None = csv.Sniffer().sniff(line0, delimiters=",;\t ").delimiter
     except csv.Error:
         delim = ","
     if delim == " ":
@@ -98,34 +159,63 @@ def read_csv(
     def split(line: str) -> list[str]:
         return [c.strip() for c in line.split(delim) if c.strip() != ""]
 
-    first = split(lines[0])
+    first = split(line0)
     try:
         [float(c) for c in first]
         header = None
+        later.insert(0, line0)
     except ValueError:
         header = first
-        lines = lines[1:]
-    if not lines:
-        raise FormatError(f"{p}: a header row but no data rows")
     width = len(header) if header is not None else len(first)
     names = header if header is not None else [str(i) for i in range(width)]
-    try:
-        arr = np.loadtxt(io.StringIO("\n".join(lines)), delimiter=delim, ndmin=2,
-                         dtype=np.float64)
-    except ValueError as exc:
-        raise FormatError(f"{p}: cannot parse the data rows, the file is ragged, truncated "
-                          f"or holds non-numbers ({exc})") from None
-    if arr.shape[1] != width:
-        raise FormatError(f"{p}: {arr.shape[1]} data columns but {width} header names")
     keep = list(range(width))
+    missing: list[str] = []
     if columns is not None:
         missing = [c for c in columns if c not in names]
+        keep = [names.index(c) for c in columns if c in names]
+    spools = [Spool(np.float64) for _ in keep]
+    try:
+        n_cols, row0, first_row = None, 0, None
+        for block in _blocks(later, lines):
+            try:
+                if first_row is not None:  # the block's first row against the file's first
+                    _loadtxt([first_row, block[0]], delim, row0 - 1)
+                arr = _loadtxt(block, delim, row0)
+            except ValueError as exc:
+                raise FormatError(f"{p}: cannot parse the data rows, the file is ragged, "
+                                  f"truncated or holds non-numbers ({exc})") from None
+            if first_row is None:
+                first_row, n_cols = block[0], arr.shape[1]
+            if n_cols == width and not missing:
+                for sp, k in zip(spools, keep, strict=True):
+                    sp.append(arr[:, k])
+            row0 += len(block)
+        if first_row is None:
+            raise FormatError(f"{p}: a header row but no data rows")
+        if n_cols != width:
+            raise FormatError(f"{p}: {n_cols} data columns but {width} header names")
         if missing:
             raise AeprocError(f"{p}: columns {missing} not found; the file has: "
                               f"{', '.join(names)}")
-        keep = [names.index(c) for c in columns]
-    return _stream([arr[:, k] for k in keep], [names[k] for k in keep], fs=fs,
-                   starttime=starttime, unit=unit, path=p)
+        data = [sp.finish() for sp in spools]
+    finally:
+        for sp in spools:
+            sp.discard()
+    return _stream(data, [names[k] for k in keep], fs=fs, starttime=starttime, unit=unit,
+                   path=p)
+
+
+def _blocks(first: list[str], lines: Iterator[list[str]]) -> Iterator[list[str]]:
+    """The data rows (``first``, then the reads of ``lines``) in lists of at least
+    :data:`CSV_BLOCK_ROWS` rows (at most one read's rows more), the last one shorter."""
+    block = list(first)
+    for ls in lines:
+        block.extend(ls)
+        if len(block) >= CSV_BLOCK_ROWS:
+            yield block
+            block = []
+    if block:
+        yield block
 
 
 def read_npy(
