@@ -17,6 +17,7 @@ start); nothing here goes through float seconds.
 
 from __future__ import annotations
 
+import os
 import struct
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -100,7 +101,8 @@ class Record:
 
 @dataclass
 class Waveform:
-    """One transient waveform (message 173, sub-ID 1; sub-ID 10 for auto-sensor tests)."""
+    """One transient waveform (message 173, sub-ID 1; sub-ID 10 for auto-sensor tests);
+    ``counts`` is a read-only view of the file's map when :func:`parse` decoded it."""
 
     ticks: int
     cid: int
@@ -129,6 +131,9 @@ class Dta:
     time_driven: list[TimeDriven] = field(default_factory=list)
     events: list[tuple[str, int]] = field(default_factory=list)
     skipped: dict[int, int] = field(default_factory=dict)
+    #: Keep the time-driven records (:func:`parse` ``time_driven=``); else they are decoded
+    #: (and checked) one by one and dropped: a reader of waveforms holds none of them.
+    keep_time_driven: bool = True
 
 
 def rtot(b: bytes, at: int) -> int:
@@ -291,7 +296,9 @@ def _data_message(dta: Dta, mid: int, body: bytes, where: int) -> bool:
         dta.waveforms.append(Waveform(rtot(body, 1), body[7],
                                       np.frombuffer(body, dtype="<i2", offset=9), body[0]))
     elif mid in (2, 3):
-        dta.time_driven.append(_time_driven(setup, body, path=path, where=where, mid=mid))
+        td = _time_driven(setup, body, path=path, where=where, mid=mid)
+        if dta.keep_time_driven:
+            dta.time_driven.append(td)
     elif mid in (128, 129, 130, 15) and len(body) >= 6:
         name = {128: "resume", 129: "stop", 130: "pause", 15: "abort"}[mid]
         dta.events.append((name, rtot(body, 0)))
@@ -321,7 +328,10 @@ def _header_message(dta: Dta, mid: int, body: bytes, where: int) -> bool:
     return True
 
 
-def _walk(dta: Dta, b: bytes, *, base: int = 0) -> None:
+def _walk(dta: Dta, b: Any, *, base: int = 0) -> None:
+    """Decode the messages of ``b`` (bytes, or the file's read-only map: then a waveform's
+    body is a view of the map, not a copy, and its samples are read when used)."""
+    view = None if isinstance(b, bytes) else memoryview(b)
     i = 0
     while i < len(b):
         if i + 3 > len(b):
@@ -332,22 +342,36 @@ def _walk(dta: Dta, b: bytes, *, base: int = 0) -> None:
             raise FormatError(f"{dta.path}: message at byte {base + i} says it is {n} bytes "
                               f"long, but only {len(b) - i - 2} remain; the file is truncated "
                               "or not an AEwin .DTA file")
-        mid, body = b[i + 2], b[i + 3:i + 2 + n]
+        mid = b[i + 2]
+        body = view[i + 3:i + 2 + n] if view is not None and mid == 173 else b[i + 3:i + 2 + n]
         if not (_header_message(dta, mid, body, base + i)
                 or _data_message(dta, mid, body, base + i)):
             dta.skipped[mid] = dta.skipped.get(mid, 0) + 1
         i += 2 + n
 
 
-def parse(path: Path) -> Dta:
-    """Decode a whole ``.DTA`` file (read once, never modified)."""
-    b = path.read_bytes()
-    dta = Dta(path=path, setup=Setup())
-    _walk(dta, b)
+def parse(path: Path, *, time_driven: bool = True) -> Dta:
+    """Decode a whole ``.DTA`` file, message by message from a read-only map of it (never
+    modified): the waveforms' samples (:attr:`Waveform.counts`) are read-only views of the
+    map, so decoding holds the messages' headers and features, not the samples.
+    ``time_driven=False``: the time-driven records are checked but not kept (a long test
+    has one per demand interval, each a few hundred bytes of Python objects)."""
+    dta = Dta(path=path, setup=Setup(), keep_time_driven=time_driven)
+    _walk(dta, _mapped(path))
     if not dta.setup.hit_chids and not dta.setup.channels:
         raise FormatError(f"{path}: no hardware setup (message 42) found; an AEwin .DTA file "
                           "starts with its setup (or message 8 and a copy of it)")
     return dta
+
+
+def _mapped(path: Path) -> Any:
+    """The file's bytes as a read-only map (an empty file, which cannot be mapped: b"")."""
+    import mmap
+
+    with open(path, "rb") as fh:
+        if not os.fstat(fh.fileno()).st_size:
+            return b""
+        return mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ)  # outlives fh (a dup)
 
 
 def looks_like_dta(head: bytes) -> bool:

@@ -42,6 +42,14 @@ Hardware hits: :func:`read_dta_hits`; time-driven and parametric records as Trac
 as the ``force`` role: ``format = "MISTRAS_PARAMETRIC"``): :func:`read_dta_parametric`; the
 setup in SI: :func:`read_dta_setup`. A continuation file (it starts with message 8) is
 decoded with the copy of the setup it carries, never with another file's.
+
+Memory: the file is decoded message by message from a read-only map of it
+(:func:`aeproc.io._mistras_format.parse`); the waveforms' counts stay in the map until
+:func:`read_dta` converts them, one waveform at a time, into one
+:class:`aeproc.io._scratch.Spool` (in memory when small, else a read-only scratch map of
+which each Trace holds a slice). The readers of waveforms, hits and setup keep no
+time-driven record. What remains in memory grows with the number of waveforms (one
+ObsPy Trace header each, about 10 kB), not with their samples.
 """
 
 from __future__ import annotations
@@ -88,12 +96,12 @@ def is_dta(filename: str | os.PathLike[str]) -> bool:
     return looks_like_dta(head_bytes(filename, 16))
 
 
-def _load(filename: str | os.PathLike[str]) -> Dta:
+def _load(filename: str | os.PathLike[str], *, time_driven: bool = True) -> Dta:
     p = existing_file(filename, what="MISTRAS .DTA file")
     if not is_dta(p):
         raise FormatError(f"{p}: not an AEwin .DTA file (it must start with a product "
                           "definition, message 41, or a continuation, message 8)")
-    return parse(p)
+    return parse(p, time_driven=time_driven)
 
 
 def _origin_ns(dta: Dta, utc_offset_s: float) -> tuple[int, str]:
@@ -177,7 +185,7 @@ def read_dta_setup(filename: str | os.PathLike[str]) -> dict[str, Any]:
         ``gain_dB``, ``preamp_gain_dB_file``, ``max_input_V``, ``sampling_rate_Hz``,
         ``waveform_samples``, ``pretrigger_samples``, ``analog_filter_Hz``, …
     """
-    dta = _load(filename)
+    dta = _load(filename, time_driven=False)
     s = dta.setup
     return {
         "product": _product(dta), "title": s.title, "test_start": s.test_start,
@@ -200,7 +208,11 @@ def implied_preamp_gain_dB(filename: str | os.PathLike[str]) -> dict[int, int]: 
     lies inside the waveform window (G = gain + preamp). The result is the G (minus the
     front-end gain) that holds for the most hits of the channel.
     """
-    dta = _load(filename)
+    return _implied_preamp(_load(filename, time_driven=False))
+
+
+def _implied_preamp(dta: Dta) -> dict[int, int]:
+    """:func:`implied_preamp_gain_dB` of a decoded file."""
     hits = {(h.ticks, h.cid): h for h in dta.hits}
     votes: dict[int, dict[int, int]] = {}
     for w in dta.waveforms:
@@ -264,44 +276,56 @@ def read_dta(
     if records not in ("all", "hits", "ast"):
         raise AeprocError(f"Unknown records {records!r}, must be one of: all, hits, ast")
     pre_user = _check_gain(preamp_gain_dB, "preamp_gain_dB")
-    dta = _load(filename)
+    dta = _load(filename, time_driven=False)
     origin, origin_text = _origin_ns(dta, utc_offset_s)
     _warn_preamp(dta, pre_user)
-    traces = []
-    for w in dta.waveforms:
-        kind = "ast" if w.sub_id == 10 else "hit"
-        if records != "all" and kind != records.rstrip("s"):
-            continue
-        ch = dta.setup.channels.get(w.cid)
-        if ch is None or not (ch.values.get("sampling_rate_Hz")
-                              or ch.values.get("sampling_rate_kHz")):
-            raise FormatError(f"{dta.path}: waveform of channel {w.cid} at RTOT {w.ticks} but "
-                              "the setup has no waveform settings (sub-message 173,42) for it")
-        info = _channel_settings(dta, w.cid)
-        fs = int(info["sampling_rate_Hz"])
-        pre = int(info["pretrigger_samples"] or 0)
-        step, pre_dB = _scale(ch, pre_user)
-        hit_ns = origin + w.ticks * TICK_NS
-        meta = {**info, "record": kind, "hit_ns": hit_ns, "hit_ticks": w.ticks,
-                "preamp_gain_dB": pre_dB, "volts_per_count": step,
-                "product": _product(dta),
-                "test_start": dta.setup.test_start, "time_origin": origin_text,
-                "continued": dta.setup.continued_dos_time is not None}
-        hdr = {"network": "", "station": "", "location": "", "channel": f"CH{w.cid}",
-               "sampling_rate": float(fs),
-               "starttime": UTCDateTime(ns=int(hit_ns - samples_to_ns(pre, fs))),
-               "calib": step if dtype == "int16" else 1.0,
-               "mistras": AttribDict(meta),
-               "aeproc": aeproc_meta(role="hf", gain_dB=0.0, unit="counts" if dtype == "int16"
-                                     else "V", source=str(dta.path),
-                                     calibration={"preamp_gain_dB": pre_dB,
-                                                  "gain_removed_by": "aeproc.io.mistras"})}
-        if headonly:
-            traces.append(Trace(header={**hdr, "npts": len(w.counts)}))
-        elif dtype == "int16":
-            traces.append(Trace(data=w.counts.astype(np.int16), header=hdr))
-        else:
-            traces.append(Trace(data=(w.counts * step).astype(dtype), header=hdr))
+    from aeproc.io._scratch import Spool
+
+    traces, spans = [], []
+    spool = None if headonly else Spool(np.int16 if dtype == "int16" else dtype)
+    try:
+        for w in dta.waveforms:
+            kind = "ast" if w.sub_id == 10 else "hit"
+            if records != "all" and kind != records.rstrip("s"):
+                continue
+            ch = dta.setup.channels.get(w.cid)
+            if ch is None or not (ch.values.get("sampling_rate_Hz")
+                                  or ch.values.get("sampling_rate_kHz")):
+                raise FormatError(f"{dta.path}: waveform of channel {w.cid} at RTOT {w.ticks} but "
+                                  "the setup has no waveform settings (sub-message 173,42) for it")
+            info = _channel_settings(dta, w.cid)
+            fs = int(info["sampling_rate_Hz"])
+            pre = int(info["pretrigger_samples"] or 0)
+            step, pre_dB = _scale(ch, pre_user)
+            hit_ns = origin + w.ticks * TICK_NS
+            meta = {**info, "record": kind, "hit_ns": hit_ns, "hit_ticks": w.ticks,
+                    "preamp_gain_dB": pre_dB, "volts_per_count": step,
+                    "product": _product(dta),
+                    "test_start": dta.setup.test_start, "time_origin": origin_text,
+                    "continued": dta.setup.continued_dos_time is not None}
+            hdr = {"network": "", "station": "", "location": "", "channel": f"CH{w.cid}",
+                   "sampling_rate": float(fs),
+                   "starttime": UTCDateTime(ns=int(hit_ns - samples_to_ns(pre, fs))),
+                   "calib": step if dtype == "int16" else 1.0,
+                   "mistras": AttribDict(meta),
+                   "aeproc": aeproc_meta(role="hf", gain_dB=0.0, unit="counts" if dtype == "int16"
+                                         else "V", source=str(dta.path),
+                                         calibration={"preamp_gain_dB": pre_dB,
+                                                      "gain_removed_by": "aeproc.io.mistras"})}
+            if spool is None:
+                traces.append(Trace(header={**hdr, "npts": len(w.counts)}))
+                continue
+            a = spool.n  # the samples go to one spool, waveform by waveform (bounded memory)
+            spool.append(w.counts if dtype == "int16" else (w.counts * step).astype(dtype))
+            spans.append((a, spool.n))
+            traces.append(Trace(header=hdr))
+        if spool is not None:
+            data = spool.finish()  # in memory when small, else a read-only scratch map
+            for tr, (a, b) in zip(traces, spans, strict=True):
+                tr.data = data[a:b]
+    finally:
+        if spool is not None:
+            spool.discard()
     if not traces:
         raise FormatError(f"{dta.path}: no waveforms (message 173) of kind {records!r}; the "
                           "hit features are read by read_dta_hits")
@@ -312,7 +336,7 @@ def read_dta(
 def _warn_preamp(dta: Dta, preamp_gain_dB: float | None) -> None:
     if preamp_gain_dB is not None:
         return
-    implied = implied_preamp_gain_dB(dta.path)
+    implied = _implied_preamp(dta)
     bad = {cid: (dta.setup.channels[cid].values.get("preamp_gain_dB"), g)
            for cid, g in implied.items()
            if dta.setup.channels[cid].values.get("preamp_gain_dB") != g}
@@ -388,7 +412,7 @@ def read_dta_hits(
 
     if records not in ("all", "hits", "ast"):
         raise AeprocError(f"Unknown records {records!r}, must be one of: all, hits, ast")
-    dta = _load(filename)
+    dta = _load(filename, time_driven=False)
     origin, origin_text = _origin_ns(dta, utc_offset_s)
     want = {"all": (1, 10), "hits": (1,), "ast": (10,)}[records]
     wf_kind = {"all": (1, 10), "hits": (1,), "ast": (10,)}[records]
