@@ -22,7 +22,14 @@ bit on the same float64 values (tested):
   ``nlta`` samples of the blocks before are carried in ``prev``;
 - ``frozen``: the recursion of ``recursive`` from sample 0 with ``lta = 1e-300`` at the
   start, the LTA held from the sample after a trigger switches on to the sample at which it
-  switches off, released after ``limit`` samples in a trigger.
+  switches off, released after ``limit`` samples in a trigger. ``S_TINY`` records the first
+  sample (from ``nlta`` on) whose LTA is below the smallest normal float64 (the seed
+  ``1e-300`` decayed through a flat start of ~17.6 LTA lengths): the function is undefined
+  there, whatever the blocks (a property of the samples, checked by the caller).
+
+The state ``st`` is the whole of what a pass carries (with ``prev`` for ``classic``): a
+pass started from a copy of the state after sample ``i`` of a record, on the samples from
+``i``, continues the whole record's pass exactly (:class:`aeproc.detection.stalta.StaLtaState`).
 """
 
 import numpy as np
@@ -34,7 +41,10 @@ __all__ = ["classic", "frozen", "new_state", "recursive"]
 S_STA, S_LTA, S_I, S_FTRIG, S_HELD = 0, 1, 2, 3, 4  # filters, next index, frozen trigger
 S_TRIG, S_ON, S_ABOVE = 5, 6, 7  # trigger_onset: triggered, its on sample, cf ≥ thr_on before
 S_X0, S_SAME, S_ACC, S_NPICK = 8, 9, 10, 11  # first sample, all equal to it, Σ cf, picks
-N_STATE = 12
+S_TINY = 12  # frozen: the first sample whose LTA is subnormal (-1: none)
+N_STATE = 13
+#: the smallest normal float64: an LTA below it has lost its precision (``frozen``)
+TINY = float(np.finfo(np.float64).tiny)
 
 
 def new_state(lta0: float) -> np.ndarray:
@@ -42,6 +52,7 @@ def new_state(lta0: float) -> np.ndarray:
     st = np.zeros(N_STATE)
     st[S_LTA] = lta0
     st[S_SAME] = 1.0
+    st[S_TINY] = -1.0
     return st
 
 
@@ -104,7 +115,7 @@ def frozen(x, cf, st, picks, nsta, nlta, thr_on, thr_off, max_len, limit):  # pr
     """The recursive STA/LTA with the LTA frozen during triggers; as :func:`recursive`."""
     csta, clta = 1.0 / nsta, 1.0 / nlta
     sta, lta, i0 = st[S_STA], st[S_LTA], np.int64(st[S_I])
-    ftrig, held = st[S_FTRIG], st[S_HELD]
+    ftrig, held, tiny_at = st[S_FTRIG], st[S_HELD], st[S_TINY]
     trig, on, above = st[S_TRIG] != 0.0, np.int64(st[S_ON]), st[S_ABOVE] != 0.0
     m = x.shape[0]
     if i0 == 0 and m:
@@ -127,6 +138,9 @@ def frozen(x, cf, st, picks, nsta, nlta, thr_on, thr_off, max_len, limit):  # pr
         sta = csta * sq + (1.0 - csta) * sta
         if ftrig == 0.0 or held >= limit:
             lta = clta * sq + (1.0 - clta) * lta
+        i = i0 + k
+        if lta < TINY and tiny_at < 0.0:
+            tiny_at = i
         c = sta / lta
         if ftrig == 0.0:
             if c >= thr_on:
@@ -138,7 +152,6 @@ def frozen(x, cf, st, picks, nsta, nlta, thr_on, thr_off, max_len, limit):  # pr
         acc += c
         if store:
             cf[k] = c
-        i = i0 + k
         a = c >= thr_on  # trigger_onset, as in recursive()
         if trig:
             if c < thr_off or i - on > max_len:
@@ -152,7 +165,7 @@ def frozen(x, cf, st, picks, nsta, nlta, thr_on, thr_off, max_len, limit):  # pr
             on = i
         above = a
     st[S_STA], st[S_LTA], st[S_I] = sta, lta, i0 + m
-    st[S_FTRIG], st[S_HELD] = ftrig, held
+    st[S_FTRIG], st[S_HELD], st[S_TINY] = ftrig, held, tiny_at
     st[S_TRIG], st[S_ON], st[S_ABOVE] = trig, on, above
     st[S_SAME], st[S_ACC], st[S_NPICK] = same, acc, npk
 

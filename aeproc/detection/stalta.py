@@ -33,14 +33,30 @@ a strong burst no longer inflates the LTA for the next few LTA lengths, and the 
 ends when the STA has decayed back to the noise's level, tail included. A trigger that
 lasts :data:`FREEZE_LIMIT_LTA` LTA lengths releases the LTA (a lasting change of the
 noise level must not freeze it for ever). Its on/off samples are those of
-``trigger_onset`` applied to that function.
+``trigger_onset`` applied to that function. Its LTA starts at ``1e-300`` (not 0), so a
+flat (all-zero) start gives ``cf = 0`` rather than 0/0; a flat start that lets the LTA
+decay below the smallest normal float64 (about 17.6 LTA lengths) makes the function
+undefined and is refused — a property of the samples, so the same for every block length.
+
+**Resuming a pass** (:class:`StaLtaState`): everything a pass carries from one sample to
+the next (the filters, the frozen LTA's trigger, ``trigger_onset``'s state, the classic
+method's last ``nlta`` samples) is its state; :func:`onsets_and_states` gives it at chosen
+samples in one pass, and :func:`onsets` started from the state at sample ``i`` on the
+samples from ``i`` returns exactly the whole record's triggers after ``i`` (those that
+switched on before ``i`` belong to the samples before and are not returned). This is how
+:func:`aeproc.campaign.split.detect_split` splits STA/LTA detection across workers;
+:func:`resume` hands a state to the ``onsets`` call inside ``detect``.
 """
 
 from __future__ import annotations
 
+import itertools
 import math
-from collections.abc import Iterator
-from typing import Any, Literal
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from contextvars import ContextVar
+from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 
@@ -54,6 +70,13 @@ from aeproc.detection.blocks import (
     source_length,
 )
 from aeproc.settings.detection import DEFAULT_WARMUP_LTA, check_on_off
+
+if TYPE_CHECKING:
+    from aeproc.settings.detection import Detection
+
+__all__ = ["FREEZE_LIMIT_LTA", "StaLtaSpec", "StaLtaState", "characteristic", "check_stalta",
+           "iter_characteristic", "iter_frozen_characteristic", "kernel_blocks", "kernel_spec",
+           "onsets", "onsets_and_states", "resume"]
 
 StaLtaMethod = Literal["recursive", "classic", "frozen"]
 _METHODS = ("recursive", "classic")
@@ -80,6 +103,125 @@ def check_stalta(nsta: Any, nlta: Any, method: str) -> tuple[int, int]:
     return out[0], out[1]
 
 
+def _check_max_len(max_len: Any) -> int | None:
+    if max_len is not None and (
+        isinstance(max_len, bool) or int(max_len) != max_len or max_len < 1
+    ):
+        raise AeprocError(f"max_len must be an integer ≥ 1 sample or None, got {max_len!r}")
+    return None if max_len is None else int(max_len)
+
+
+@dataclass(frozen=True)
+class StaLtaSpec:
+    """What one compiled pass computes: method, windows (samples), trigger levels, max_len.
+
+    Attributes
+    ----------
+    method : {"recursive", "classic", "frozen"}
+        As for :func:`onsets`.
+    nsta, nlta : int
+        Window lengths in samples, ``1 ≤ nsta < nlta``.
+    levels : (float, float)
+        ``(thr_on, thr_off)``.
+    max_len : int or None
+        Maximum trigger length in samples.
+    """
+
+    method: str
+    nsta: int
+    nlta: int
+    levels: tuple[float, float]
+    max_len: int | None = None
+
+    @classmethod
+    def checked(cls, method: str, nsta: Any, nlta: Any, levels: tuple[float, float],
+                max_len: Any = None) -> StaLtaSpec:
+        """The spec, each value validated (one-line :class:`AeprocError` naming it)."""
+        if method not in (*_METHODS, "frozen"):
+            raise AeprocError(f"Unknown STA/LTA method {method!r}, must be one of: "
+                              "recursive, classic, frozen")
+        lv = check_on_off(*levels)
+        n_s, n_l = check_stalta(nsta, nlta, "recursive" if method == "frozen" else method)
+        return cls(method, n_s, n_l, (float(lv[0]), float(lv[1])), _check_max_len(max_len))
+
+
+def kernel_spec(settings: Detection, *, fs: float) -> StaLtaSpec:
+    """The pass :func:`aeproc.detection.detector.detect` runs for STA/LTA ``settings`` at
+    ``fs`` (``sta_s``, ``lta_s``, ``max_len_s`` in samples; ``freeze_lta``: ``"frozen"``).
+
+    Examples
+    --------
+    >>> from aeproc.settings.detection import Detection
+    >>> kernel_spec(Detection().with_options(method="recursive_stalta"), fs=1e6).method
+    'frozen'
+    """
+    from aeproc.detection.hits import seconds_to_samples
+
+    if settings.method == "threshold":
+        raise AeprocError("kernel_spec: method = 'threshold' has no STA/LTA pass; use "
+                          "'recursive_stalta' or 'classic_stalta'")
+    st = settings.stalta
+    nsta = seconds_to_samples("sta_s", st.resolved("sta_s"), fs, minimum=1)
+    nlta = seconds_to_samples("lta_s", st.resolved("lta_s"), fs, minimum=1)
+    max_len = seconds_to_samples("max_len_s", st.max_len_s, fs, minimum=1)
+    method = ("classic" if settings.method == "classic_stalta" else
+              "frozen" if st.freeze_lta else "recursive")
+    return StaLtaSpec.checked(method, nsta, nlta, (st.resolved("thr_on"), st.resolved("thr_off")),
+                              max_len)
+
+
+@dataclass(frozen=True)
+class StaLtaState:
+    """The state of a compiled pass before sample :attr:`sample` of a record.
+
+    A pass started from it (:func:`onsets` ``start=``) on the samples from :attr:`sample`
+    continues the whole record's pass exactly. The classic method also needs the ``nlta``
+    samples before :attr:`sample` (:attr:`previous`): they are samples of the record, not
+    held by :func:`onsets_and_states` (hundreds of kB each); give them with
+    :meth:`with_previous`.
+
+    Attributes
+    ----------
+    spec : StaLtaSpec
+        The pass it belongs to.
+    sample : int
+        The record's sample the state is before (0: a fresh pass).
+    record_samples : int
+        The whole record's length (its zero-variance check is the whole record's).
+    values : ndarray of float64
+        The kernel's state slots (:mod:`aeproc.detection._stalta_kernels`).
+    prev : ndarray of float64 or None
+        Classic: the ``nlta`` samples before :attr:`sample` (zeros before the record).
+    """
+
+    spec: StaLtaSpec
+    sample: int
+    record_samples: int
+    values: np.ndarray
+    prev: np.ndarray | None = None
+
+    @property
+    def previous(self) -> tuple[int, int]:
+        """``(lo, hi)``: the record's samples :meth:`with_previous` needs (empty unless
+        classic)."""
+        if self.spec.method != "classic":
+            return self.sample, self.sample
+        return max(0, self.sample - self.spec.nlta), self.sample
+
+    def with_previous(self, samples: Any) -> StaLtaState:
+        """This state with the samples ``record[previous[0]:previous[1]]`` (classic)."""
+        lo, hi = self.previous
+        x = np.asarray(samples)
+        if x.ndim != 1 or len(x) != hi - lo:
+            raise AeprocError(f"StaLtaState.with_previous: {hi - lo} samples (record[{lo}:{hi}]) "
+                              f"are needed, got an array of shape {x.shape}")
+        if self.spec.method != "classic":
+            return self
+        prev = np.zeros(self.spec.nlta)
+        prev[self.spec.nlta - len(x):] = x  # as the kernel holds them: widened to float64
+        return replace(self, prev=prev)
+
+
 def _read(x: Any, lo: int, hi: int, name: str) -> np.ndarray:
     """``x[lo:hi]`` as the kernels read it: no copy for the usual dtypes.
 
@@ -97,22 +239,42 @@ def _read(x: Any, lo: int, hi: int, name: str) -> np.ndarray:
 
 
 class _Pass:
-    """One pass of a compiled STA/LTA kernel over a record, block by block."""
+    """One pass of a compiled STA/LTA kernel over a record, block by block.
+
+    ``start``: continue the pass of a longer record from its state (the block indices given
+    to :meth:`run` and the picks are then the longer record's).
+    """
 
     def __init__(self, method: str, nsta: int, nlta: int, levels: tuple[float, float],
-                 max_len: int | None, n: int, name: str) -> None:
+                 max_len: int | None, n: int, name: str, start: StaLtaState | None = None
+                 ) -> None:
         from aeproc.detection import _stalta_kernels as k
 
         self.k, self.method, self.nsta, self.nlta = k, method, nsta, nlta
-        self.n, self.name = n, name
+        self.name = name
         self.thr_on, self.thr_off = levels
         self.max_len = _NO_MAX_LEN if max_len is None else int(max_len)
-        self.st = k.new_state(1e-300 if method == "frozen" else 0.0)
-        self.prev = np.zeros(nlta if method == "classic" else 1)
         self.limit = float(math.ceil(FREEZE_LIMIT_LTA * nlta))
+        self.spec = StaLtaSpec(method, nsta, nlta, (self.thr_on, self.thr_off), max_len)
+        if start is None:
+            self.offset, self.record = 0, n
+            self.st = k.new_state(1e-300 if method == "frozen" else 0.0)
+            self.prev = np.zeros(nlta if method == "classic" else 1)
+        else:
+            _check_start(start, self.spec, n)
+            self.offset, self.record = int(start.sample), int(start.record_samples)
+            self.st = np.array(start.values, dtype=np.float64)
+            self.prev = (np.array(start.prev, dtype=np.float64) if method == "classic"
+                         else np.zeros(1))
+        self.n = self.offset + n  # where this pass ends, on the record's grid
+
+    def state(self) -> StaLtaState:
+        """The state before the next sample (without the classic ``prev``: samples)."""
+        return StaLtaState(self.spec, int(self.st[self.k.S_I]), self.record, self.st.copy())
 
     def run(self, block: np.ndarray, lo: int, *, store: bool) -> tuple[np.ndarray, np.ndarray]:
-        """Return the block's function (empty unless ``store``) and the triggers it closed."""
+        """Return the block's function (empty unless ``store``) and the triggers it closed;
+        ``lo`` is the block's first sample on the record's grid."""
         saved = (self.st.copy(), self.prev.copy())
         cf, picks = self._kernel(block, self.st, self.prev, store=store)
         self._check(block, lo, saved, cf)
@@ -135,7 +297,7 @@ class _Pass:
     def _check(self, block: np.ndarray, lo: int, saved: tuple[np.ndarray, np.ndarray],
                cf: np.ndarray) -> None:
         """Raise for non-finite samples, zero variance or an LTA of zero (the rare paths)."""
-        k, st, name, n = self.k, self.st, self.name, self.n
+        k, st, name, n = self.k, self.st, self.name, self.record
         suspect = not all(math.isfinite(st[j]) for j in (k.S_ACC, k.S_STA, k.S_LTA))
         if suspect or (lo == 0 and len(block) and not math.isfinite(block[0])):
             bad = ~np.isfinite(block)
@@ -160,33 +322,160 @@ class _Pass:
                     f"{lo + start + int(np.flatnonzero(bad)[0])}: the LTA is zero there "
                     "(flat, zero-variance samples); remove the flat part or use the threshold "
                     "detector")
-        if self.method == "frozen" and hi >= self.nlta and st[k.S_LTA] <= 2e-300:
+        if self.method == "frozen" and st[k.S_TINY] >= 0:
             raise AeprocError(f"STA/LTA of {name} is undefined: the LTA is zero (flat, "
                               "zero-variance samples); use the threshold detector")
 
     def open_trigger(self) -> np.ndarray:
-        """The trigger still on at the end of the record, closed at its last sample."""
+        """The trigger still on at the end of the pass, closed at its last sample."""
         k, st = self.k, self.st
         if st[k.S_TRIG]:
             return np.array([[int(st[k.S_ON]), self.n - 1]], dtype=np.int64)
         return np.empty((0, 2), dtype=np.int64)
 
 
+def _check_start(start: Any, spec: StaLtaSpec, n: int) -> None:
+    """A start state that fits the pass ``spec`` over ``n`` samples (one-line errors)."""
+    if not isinstance(start, StaLtaState):
+        raise AeprocError(f"start must be an aeproc.detection.stalta.StaLtaState, got "
+                          f"{type(start).__name__}")
+    if start.spec != spec:
+        raise AeprocError(f"start: the state is of the pass {start.spec}, not of this one "
+                          f"({spec}); use the state of the same settings")
+    if start.sample + n > start.record_samples:
+        raise AeprocError(f"start: the state at sample {start.sample} of a record of "
+                          f"{start.record_samples} samples cannot continue over {n} more")
+    if spec.method == "classic" and (start.prev is None or len(start.prev) != spec.nlta):
+        raise AeprocError(f"start: the classic state at sample {start.sample} needs the "
+                          f"{spec.nlta} samples before it; add them with "
+                          "StaLtaState.with_previous(record[lo:hi]), (lo, hi) = .previous")
+
+
+def kernel_blocks(x: Any, spec: StaLtaSpec, *, chunk_samples: int | None = DEFAULT_CHUNK_SAMPLES,
+                  progress: bool = False, name: str = "x", store: bool = False,
+                  start: StaLtaState | None = None
+                  ) -> Iterator[tuple[int, np.ndarray, np.ndarray]]:
+    """Yield ``(lo, cf, picks)`` per block of one compiled pass over ``x``, then
+    ``(len(x), empty, the trigger still open at the end)``.
+
+    ``cf`` is the block's function (empty unless ``store``); ``picks`` the ``(on, off)``
+    rows of the triggers the block closed, indices into ``x``. With ``start`` (the state of
+    a longer record's pass at its sample ``start.sample``, where ``x`` begins) the pass
+    continues that record's: triggers that switched on before ``x`` are left out.
+    """
+    n = source_length(x, name=name)
+    run = _Pass(spec.method, spec.nsta, spec.nlta, spec.levels, spec.max_len, n, name,
+                start=start)
+    off = run.offset
+    bar = progress_bar(n, progress=progress, desc=f"{spec.method} STA/LTA {name}")
+    try:
+        for _, lo, hi in chunk_bounds(n, chunk_samples=chunk_samples):
+            cf, picks = run.run(_read(x, lo, hi, name), off + lo, store=store)
+            bar.update(hi - lo)
+            yield lo, cf, _local(picks, off)
+        yield n, np.empty(0), _local(run.open_trigger(), off)
+    finally:
+        bar.close()
+
+
+def _local(picks: np.ndarray, offset: int) -> np.ndarray:
+    """Picks on the grid of a pass starting at ``offset``; those on before it left out."""
+    if not offset:
+        return picks
+    p = picks - offset
+    return p[p[:, 0] >= 0]
+
+
 def _blocks(x: Any, method: str, *, nsta: int, nlta: int, levels: tuple[float, float],
             max_len: int | None, chunk_samples: int | None, progress: bool, name: str,
             store: bool) -> Iterator[tuple[int, np.ndarray, np.ndarray]]:
-    """Yield ``(start, cf, picks)`` per block of one kernel pass, then the open trigger."""
+    """:func:`kernel_blocks` with the spec's fields (kept for callers that name them)."""
+    yield from kernel_blocks(x, StaLtaSpec(method, nsta, nlta, levels, max_len),
+                             chunk_samples=chunk_samples, progress=progress, name=name,
+                             store=store)
+
+
+def onsets_and_states(x: Any, spec: StaLtaSpec, at: Sequence[int], *,
+                      chunk_samples: int | None = DEFAULT_CHUNK_SAMPLES,
+                      progress: bool = False, name: str = "x"
+                      ) -> tuple[np.ndarray, np.ndarray, dict[int, StaLtaState]]:
+    """One pass over ``x``: its trigger ``on, off`` samples (as :func:`onsets`) and the
+    pass's state before each sample of ``at`` (``0 ≤ a ≤ len(x)``).
+
+    The states let a pass start at any of those samples (:class:`StaLtaState`); the blocks
+    are cut at them too, which changes nothing (the pass is exact in blocks).
+
+    Examples
+    --------
+    >>> x = np.random.default_rng(1).normal(size=20000); x[12000:12300] *= 20
+    >>> spec = StaLtaSpec.checked("frozen", 20, 1000, (4.0, 1.5))
+    >>> on, off, states = onsets_and_states(x, spec, [11900])
+    >>> on2, off2 = onsets(x[11900:], nsta=20, nlta=1000, levels=(4.0, 1.5),
+    ...                    method="frozen", start=states[11900])
+    >>> on.tolist(), (on2 + 11900).tolist(), bool(off[0] == off2[0] + 11900)
+    ([12000], [12000], True)
+    """
     n = source_length(x, name=name)
-    run = _Pass(method, nsta, nlta, levels, max_len, n, name)
-    bar = progress_bar(n, progress=progress, desc=f"{method} STA/LTA {name}")
+    marks = sorted({int(a) for a in at})
+    if marks and (marks[0] < 0 or marks[-1] > n):
+        raise AeprocError(f"onsets_and_states: at must lie in [0, {n}] (the samples of "
+                          f"{name}), got {marks[0] if marks[0] < 0 else marks[-1]}")
+    run = _Pass(spec.method, spec.nsta, spec.nlta, spec.levels, spec.max_len, n, name)
+    edges = sorted({lo for _, lo, _ in chunk_bounds(n, chunk_samples=chunk_samples)}
+                   | set(marks) | {n})
+    want, states, picks = set(marks), {}, []
+    bar = progress_bar(n, progress=progress, desc=f"{spec.method} STA/LTA {name}")
     try:
-        for _, lo, hi in chunk_bounds(n, chunk_samples=chunk_samples):
-            cf, picks = run.run(_read(x, lo, hi, name), lo, store=store)
+        for lo, hi in itertools.pairwise(edges):
+            if lo in want:
+                states[lo] = run.state()
+            _, p = run.run(_read(x, lo, hi, name), lo, store=False)
+            if len(p):
+                picks.append(p)
             bar.update(hi - lo)
-            yield lo, cf, picks
-        yield n, np.empty(0), run.open_trigger()
     finally:
         bar.close()
+    if n in want:
+        states[n] = run.state()
+    picks.append(run.open_trigger())
+    p = np.concatenate(picks)
+    return p[:, 0].copy(), p[:, 1].copy(), states
+
+
+#: The state the next :func:`onsets` call starts from (:func:`resume`).
+_RESUME: ContextVar[list[StaLtaState] | None] = ContextVar("aeproc_stalta_resume",
+                                                           default=None)
+
+
+@contextmanager
+def resume(state: StaLtaState | None) -> Iterator[None]:
+    """Inside, the next :func:`onsets` call (one) starts from ``state``.
+
+    For a caller that runs :func:`aeproc.detection.detector.detect` on a piece of a record
+    (its samples from ``state.sample``), which calls ``onsets`` itself:
+    :func:`aeproc.campaign.split.detect_split`. A second ``onsets`` call inside raises (one
+    state continues one pass); ``None`` changes nothing. The state applies to this thread
+    (or task) only.
+    """
+    if state is None:
+        yield
+        return
+    token = _RESUME.set([state])
+    try:
+        yield
+    finally:
+        _RESUME.reset(token)
+
+
+def _resumed() -> StaLtaState | None:
+    """The state handed in by :func:`resume`, taken (None outside it)."""
+    pending = _RESUME.get()
+    if pending is None:
+        return None
+    if not pending:
+        raise AeprocError("resume: the STA/LTA state was used by an earlier onsets call; a "
+                          "state continues one pass (one gap-free trace per resume)")
+    return pending.pop()
 
 
 _NO_LEVELS = (math.inf, math.inf)  # a function only: no trigger ever opens
@@ -211,9 +500,9 @@ def iter_frozen_characteristic(
     """
     nsta, nlta = check_stalta(nsta, nlta, "recursive")
     levels = check_on_off(*levels)
-    for lo, cf, _ in _blocks(x, "frozen", nsta=nsta, nlta=nlta, levels=levels, max_len=None,
-                             chunk_samples=chunk_samples, progress=progress, name=name,
-                             store=True):  # fmt: skip
+    for lo, cf, _ in kernel_blocks(x, StaLtaSpec("frozen", nsta, nlta, levels),
+                                   chunk_samples=chunk_samples, progress=progress, name=name,
+                                   store=True):  # fmt: skip
         if len(cf):
             yield lo, cf
 
@@ -238,9 +527,9 @@ def iter_characteristic(
     nsta, nlta = check_stalta(nsta, nlta, method)
     if not (math.isfinite(warmup_lta) and warmup_lta >= 0):
         raise AeprocError(f"warmup_lta must be finite and ≥ 0, got {warmup_lta!r}")
-    for lo, cf, _ in _blocks(x, method, nsta=nsta, nlta=nlta, levels=_NO_LEVELS,
-                             max_len=None, chunk_samples=chunk_samples, progress=progress,
-                             name=name, store=True):  # fmt: skip
+    for lo, cf, _ in kernel_blocks(x, StaLtaSpec(method, nsta, nlta, _NO_LEVELS),
+                                   chunk_samples=chunk_samples, progress=progress, name=name,
+                                   store=True):  # fmt: skip
         if len(cf):
             yield lo, cf
 
@@ -306,6 +595,7 @@ def onsets(
     warmup_lta: float = DEFAULT_WARMUP_LTA,
     progress: bool = False,
     name: str = "x",
+    start: StaLtaState | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """STA/LTA trigger on and off samples of a record, in one pass and bounded memory.
 
@@ -325,6 +615,11 @@ def onsets(
         after the last sample with ``cf >= thr_off`` (``0 < thr_off ≤ thr_on``).
     max_len : int or None
         Maximum trigger length in samples (ObsPy's ``max_len``).
+    start : StaLtaState, optional
+        ``x`` is a longer record's samples from ``start.sample``: continue that record's
+        pass from its state there (:func:`onsets_and_states`); the result is the whole
+        record's triggers that switch on in ``x``, indices into ``x``. Inside
+        :func:`resume`, the state it was given.
 
     Returns
     -------
@@ -340,15 +635,15 @@ def onsets(
     [12000]
     """
     levels = check_on_off(*levels)
-    if max_len is not None and (
-        isinstance(max_len, bool) or int(max_len) != max_len or max_len < 1
-    ):
-        raise AeprocError(f"max_len must be an integer ≥ 1 sample or None, got {max_len!r}")
+    max_len = _check_max_len(max_len)
     nsta, nlta = check_stalta(nsta, nlta, "recursive" if method == "frozen" else method)
     if not (math.isfinite(warmup_lta) and warmup_lta >= 0):
         raise AeprocError(f"warmup_lta must be finite and ≥ 0, got {warmup_lta!r}")
-    picks = [p for _, _, p in _blocks(x, method, nsta=nsta, nlta=nlta, levels=levels,
-                                      max_len=max_len, chunk_samples=chunk_samples,
-                                      progress=progress, name=name, store=False) if len(p)]
+    if start is None:
+        start = _resumed()
+    spec = StaLtaSpec(method, nsta, nlta, levels, max_len)
+    picks = [p for _, _, p in kernel_blocks(x, spec, chunk_samples=chunk_samples,
+                                            progress=progress, name=name, store=False,
+                                            start=start) if len(p)]
     p = np.concatenate(picks) if picks else np.empty((0, 2), dtype=np.int64)
     return p[:, 0].copy(), p[:, 1].copy()

@@ -196,10 +196,6 @@ def test_frozen_flat_record_is_refused_by_name():
                name="rec")
 
 
-@pytest.mark.xfail(strict=True, reason="frozen STA/LTA: a block that ends inside a flat start "
-                   "(≥ nlta samples) raises 'the LTA is zero', while the whole record (or "
-                   "longer blocks) gives a finite function: the result depends on the block "
-                   "length, against the module docstring")
 def test_frozen_flat_start_does_not_depend_on_the_block_length():
     x = np.concatenate([np.zeros(300), _noise(3000, seed=2)])
     whole = np.concatenate([c for _, c in iter_frozen_characteristic(
