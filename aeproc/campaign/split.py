@@ -38,11 +38,34 @@ burst-free noise σ the tails and the envelope end rule use) is computed once, o
 trace, with :func:`aeproc.detection.noise.trace_threshold`, as ``detect`` does, and each
 block's ``detect`` uses it (``detect(..., thresholds={trace_id: that result})``).
 
-**Not offered** (each a one-line :class:`~aeproc.core.errors.AeprocError`): STA/LTA
-detection (the recursive STA/LTA carries its state over the whole record; a serial
-pre-pass giving the exact state at each cut is not written, and a warm-up would not be
-exact), a noise track (``noise_window_s``: its windows run from the record's start), and
-records with gaps or several traces (give one gap-free trace).
+**STA/LTA detection** (``recursive_stalta``, frozen or not, and ``classic_stalta``): the
+characteristic function and its triggers carry state over the whole record (the recursive
+filters have infinite memory), so a block cannot start afresh, nor after a warm-up, and be
+exact. Instead a **serial pre-pass** in the client runs the compiled kernels once over the
+whole record (:func:`aeproc.detection.stalta.onsets_and_states`: no function stored, only
+the triggers and the kernel's state — STA, LTA, the frozen LTA's trigger and hold count,
+``trigger_onset``'s state, the classic method's running sums — at one sample per nominal
+edge, ``edge − margin``); each block's task then runs ``detect`` on its samples from that
+sample with the pass resumed from that state (:func:`aeproc.detection.stalta.resume`; the
+classic method's last ``nlta`` samples are read by the task with its block), so every
+block's function and triggers are the whole record's, bit for bit, the warm-up (the first
+``nlta`` samples, where the function is 0) included. The kernel state is carried, so the
+cuts need not wait for the trigger to be off in the kernel's sense; what the cuts still
+need is the rest of a hit's definition — AIC window, tails, the envelope end rule — which
+reads around each trigger window. So the **cuts are quiet points of the pre-pass's trigger
+windows** (:func:`stalta_cuts`): ``q`` is quiet when every trigger that switched on before
+``q`` ended (its off sample, clipped to the record) before ``q − G``, ``G`` the tail
+analysis's reach above (no HDT/HLT: STA/LTA hits have no such grouping) — the same
+argument as for threshold crossings, with a hit's off sample as its last crossing (the
+trigger is off at ``q``, every hit window before it closed). The cut is the first quiet
+point at or after each nominal edge; a block without one is merged as above. The pre-pass
+costs a read of the record and the kernel's arithmetic (no features, no AIC, no tails):
+one more kernel pass, 11–16 % of serial STA/LTA ``detect`` as measured so far (under load;
+``docs/campaigns.md``), in the client before the blocks run.
+
+**Not offered** (each a one-line :class:`~aeproc.core.errors.AeprocError`): a noise track
+(``noise_window_s``: its windows run from the record's start), and records with gaps or
+several traces (give one gap-free trace).
 
 Sources: an ObsPy ``Trace`` (or a ``Stream`` of one trace) in memory, whose blocks are
 sent to the workers, or a recording file any reader of :func:`aeproc.io.read` opens,
@@ -73,7 +96,8 @@ if TYPE_CHECKING:
 
 
 __all__ = ["DEFAULT_BLOCK_S", "SAMPLE_COLUMNS", "SplitPlan", "detect_split", "find_cut",
-           "plan_split", "quiet_gap_samples", "split_margin_samples"]
+           "plan_split", "plan_stalta_split", "quiet_gap_samples", "split_margin_samples",
+           "stalta_cuts", "stalta_state_samples"]
 
 log = get_logger(__name__)
 
@@ -94,7 +118,11 @@ def _samples(name: str, seconds: float | None, fs: float) -> int:
 
 
 def _tail_windows(fs: float) -> tuple[int, int]:
-    """``(n_W, n_tail)`` of :mod:`aeproc.detection.tails` at ``fs``."""
+    """``(n_W, n_tail)`` of :mod:`aeproc.detection.tails` at ``fs``.
+
+    A copy of ``tails._setup``'s rule until tails.py offers it publicly
+    (``tails.tail_windows(fs)``); tests/aeproc/campaign/test_split.py checks the two agree.
+    """
     from aeproc.detection.tails import ENVELOPE_WINDOW_S, TAIL_MAX_S
 
     n_w = max(8, round(ENVELOPE_WINDOW_S * fs))
@@ -106,8 +134,11 @@ def quiet_gap_samples(settings: Detection, *, fs: float) -> int:
     h = settings.hits
     n_w, n_tail = _tail_windows(fs)
     n_aic = _samples("aic_pretrigger_s", settings.picking.aic_pretrigger_s, fs)
+    reach = n_tail + 2 * n_w + n_aic + 2
+    if settings.method != "threshold":  # STA/LTA hits: no HDT/HLT grouping
+        return int(reach)
     grouping = _samples("hdt_s", h.hdt_s, fs) + _samples("hlt_s", h.hlt_s, fs)
-    return int(max(grouping, n_tail + 2 * n_w + n_aic + 2))
+    return int(max(grouping, reach))
 
 
 def split_margin_samples(settings: Detection, *, fs: float) -> int:
@@ -178,6 +209,9 @@ class SplitPlan:
         The quiet gap, the margin read on each side and the nominal block length.
     merged : int
         Nominal blocks without a quiet point, merged with the block before them.
+    starts : ndarray of int64 or None
+        STA/LTA: the sample each block's task starts at (``≤ cuts[k] − margin``; the
+        pre-pass's state is there): ``nominal edge − margin`` of the block's edge.
     """
 
     cuts: np.ndarray
@@ -185,13 +219,16 @@ class SplitPlan:
     margin_samples: int
     block_samples: int
     merged: int
+    starts: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.cuts) - 1
 
     def block(self, k: int, n: int) -> tuple[int, int]:
-        """Samples ``[lo, hi)`` block ``k`` reads (its cuts with the margins)."""
-        lo = max(0, int(self.cuts[k]) - self.margin_samples)
+        """Samples ``[lo, hi)`` block ``k`` reads (its cuts with the margins; for STA/LTA
+        from :attr:`starts`, where the pre-pass's state is)."""
+        lo = (max(0, int(self.cuts[k]) - self.margin_samples) if self.starts is None
+              else int(self.starts[k]))
         return lo, min(n, int(self.cuts[k + 1]) + self.margin_samples)
 
 
@@ -209,14 +246,64 @@ def plan_split(x: Any, settings: Detection, *, fs: float, threshold_V: float,
                      block_samples=int(block_samples), merged=len(edges) + 2 - len(cuts))
 
 
+def stalta_cuts(on: np.ndarray, end: np.ndarray, edges: Sequence[int], *, gap: int,
+                n: int) -> np.ndarray:
+    """The first quiet point at or after each of ``edges`` for the trigger windows
+    ``[on, end]`` (sorted, not overlapping): ``q`` is quiet when every window with
+    ``on < q`` has ``end < q − gap`` (``n`` if none before ``n``).
+
+    Examples
+    --------
+    >>> stalta_cuts(np.array([10, 40]), np.array([20, 45]), [5, 15, 26, 27, 60], gap=5,
+    ...             n=100).tolist()
+    [5, 26, 26, 27, 60]
+    """
+    lo = np.asarray(on, dtype=np.int64) + 1  # q in [on + 1, end + gap] is not quiet:
+    hi = np.asarray(end, dtype=np.int64) + int(gap) + 1  # intervals [lo, hi)
+    e = np.asarray(list(edges), dtype=np.int64)
+    q = e
+    if len(lo):  # their union: a run starts where an interval begins past all before it
+        first = np.flatnonzero(np.r_[True, lo[1:] > np.maximum.accumulate(hi)[:-1]])
+        starts, stops = lo[first], np.maximum.reduceat(hi, first)
+        k = np.searchsorted(starts, e, side="right") - 1
+        kk = np.maximum(k, 0)
+        q = np.where((k >= 0) & (e < stops[kk]), stops[kk], e)
+    return np.minimum(q, n)
+
+
+def plan_stalta_split(on: np.ndarray, off: np.ndarray, settings: Detection, *, fs: float,
+                      n: int, block_samples: int) -> SplitPlan:
+    """The cut points of a record of ``n`` samples from its STA/LTA triggers ``on, off``
+    (the pre-pass's; the off samples clipped to the record as ``detect`` does), and each
+    block's start ``nominal edge − margin`` (module docstring)."""
+    gap = quiet_gap_samples(settings, fs=fs)
+    margin = split_margin_samples(settings, fs=fs)
+    b = int(block_samples)
+    edges = list(range(b, n, b))
+    found = stalta_cuts(on, np.minimum(off, n - 1), edges, gap=gap, n=n)
+    cuts = np.unique(np.r_[np.int64(0), found, np.int64(n)].astype(np.int64))
+    # the nominal edge each cut came from (the last edge at or before it: that edge's
+    # first quiet point is the cut too), where the pre-pass's state was taken
+    starts = np.maximum((cuts[:-1] // b) * b - margin, 0)
+    starts[0] = 0
+    return SplitPlan(cuts=cuts, gap_samples=gap, margin_samples=margin, block_samples=b,
+                     merged=len(edges) + 2 - len(cuts), starts=starts.astype(np.int64))
+
+
+def stalta_state_samples(n: int, settings: Detection, *, fs: float,
+                         block_samples: int) -> list[int]:
+    """The samples where the pre-pass takes its state: ``edge − margin`` of every nominal
+    edge (clipped at 0), those :func:`plan_stalta_split` starts blocks at."""
+    margin = split_margin_samples(settings, fs=fs)
+    b = int(block_samples)
+    return sorted({max(0, e - margin) for e in range(b, n, b)})
+
+
 def _check(settings: Detection | None, block_s: Any) -> tuple[Detection, float]:
     s = Detection() if settings is None else settings
     if not isinstance(s, Detection):
         raise AeprocError(f"settings must be an aeproc.settings.Detection, got "
                           f"{type(settings).__name__}")
-    if s.method != "threshold":
-        raise AeprocError(f"detect_split: method = {s.method!r} is not offered (the STA/LTA "
-                          "state spans the whole record); use method = 'threshold' or detect")
     if s.hits.noise_window_s is not None:
         raise AeprocError(f"detect_split: noise_window_s = {s.hits.noise_window_s!r} is not "
                           "offered (the noise track's windows run from the record's start); "
@@ -262,6 +349,8 @@ class _Block:
     lo: int
     hi: int
     keep: tuple[int, int]
+    state: Any  # STA/LTA: the pre-pass's StaLtaState at ``lo`` (None: a fresh pass)
+    pre: int  # the first sample read: ``lo`` less the classic STA/LTA's previous samples
     path: str | None
     trace_id: str
     header: dict[str, Any]
@@ -277,17 +366,21 @@ def _block_task(block: _Block, data: np.ndarray | None) -> tuple[pd.DataFrame, d
     from obspy import Trace, UTCDateTime
 
     from aeproc.detection.detector import detect
+    from aeproc.detection.stalta import resume
 
     b = block
     if data is None:  # the worker reads its own block of the file
-        data = np.asarray(_one_trace(b.path, b.roles).data[b.lo:b.hi])
+        data = np.asarray(_one_trace(b.path, b.roles).data[b.pre:b.hi])
+    head, data = data[:b.lo - b.pre], data[b.lo - b.pre:]
+    state = None if b.state is None else b.state.with_previous(head)
     hdr = dict(b.header)
     fs, t0_ns = float(hdr["sampling_rate"]), int(hdr.pop("starttime_ns"))
     hdr["starttime"] = UTCDateTime(ns=int(onset_ns_from(t0_ns, b.lo, fs=fs)))
     hdr["npts"] = len(data)
     tr = Trace(data=data, header=hdr)
-    cat = detect(tr, b.settings, roles=b.roles, displacement_rate_m_per_s=b.rate,
-                 inputs=b.inputs, thresholds={tr.id: b.threshold})
+    with resume(state):  # STA/LTA: detect's pass continues the whole record's
+        cat = detect(tr, b.settings, roles=b.roles, displacement_rate_m_per_s=b.rate,
+                     inputs=b.inputs, thresholds={tr.id: b.threshold})
     trig = cat["trigger_sample"].to_numpy() + b.lo
     out = cat[(trig >= b.keep[0]) & (trig < b.keep[1])].reset_index(drop=True)
     for c in SAMPLE_COLUMNS:
@@ -311,7 +404,7 @@ def detect_split(source: Any, settings: Detection | None = None, *, scheduler: A
         One gap-free trace (a Stream of one trace of ``roles``), or a recording file that
         each worker reads its block of (see the module docstring).
     settings : aeproc.settings.Detection, optional
-        The threshold detector's settings (no STA/LTA, no ``noise_window_s``).
+        The detector's settings, threshold or STA/LTA (no ``noise_window_s``).
     scheduler : None, str or distributed.Client
         As :func:`aeproc.campaign.engine.run_campaign`: None, an embedded local cluster.
     workers : int, optional
@@ -339,25 +432,41 @@ def detect_split(source: Any, settings: Detection | None = None, *, scheduler: A
     fs = check_fs(tr.stats.sampling_rate)
     meta = tr.stats.get("aeproc") or {}
     gain_dB = float(meta.get("gain_dB", 0.0) or 0.0)
-    tt = trace_threshold(s.hits, [tr], gain_dB=gain_dB, name=f"trace {tr.id}", automatic=True)
+    name = f"trace {tr.id}"
+    tt = trace_threshold(s.hits, [tr], gain_dB=gain_dB, name=name,
+                         automatic=s.method == "threshold")
     n = len(tr.data)
-    plan = plan_split(tr.data, s, fs=fs, threshold_V=float(tt.threshold_V),
-                      block_samples=max(1, round(block_s * fs)))
+    n_block = max(1, round(block_s * fs))
+    states: dict[int, Any] = {}
+    if s.method == "threshold":
+        plan = plan_split(tr.data, s, fs=fs, threshold_V=float(tt.threshold_V),
+                          block_samples=n_block)
+    else:  # the serial pre-pass: the triggers and the kernel's state at each block start
+        from aeproc.detection.stalta import kernel_spec, onsets_and_states
+
+        on, off, states = onsets_and_states(
+            tr.data, kernel_spec(s, fs=fs),
+            stalta_state_samples(n, s, fs=fs, block_samples=n_block), name=name)
+        plan = plan_stalta_split(on, off, s, fs=fs, n=n, block_samples=n_block)
     if plan.merged:
         log.info("trace %s: %d block(s) without a quiet point merged with the one before",
                  tr.id, plan.merged)
     header = {k: v for k, v in tr.stats.items() if k not in ("starttime", "endtime", "npts",
                                                               "delta")}
     header["starttime_ns"] = int(tr.stats.starttime.ns)
-    blocks = [_Block(lo=lo, hi=hi, keep=(int(plan.cuts[k]), int(plan.cuts[k + 1])), path=path,
-                     trace_id=tr.id, header=header, settings=s, threshold=tt,
-                     roles=tuple(roles) if roles is not None else None,
-                     rate=displacement_rate_m_per_s, inputs=inputs)
-              for k in range(len(plan)) for lo, hi in [plan.block(k, n)]]
+    blocks = []
+    for k in range(len(plan)):
+        lo, hi = plan.block(k, n)
+        state = states[lo] if lo and states else None  # block 0: a fresh pass
+        blocks.append(_Block(lo=lo, hi=hi, keep=(int(plan.cuts[k]), int(plan.cuts[k + 1])),
+                             state=state, pre=lo if state is None else state.previous[0],
+                             path=path, trace_id=tr.id, header=header, settings=s,
+                             threshold=tt, roles=tuple(roles) if roles is not None else None,
+                             rate=displacement_rate_m_per_s, inputs=inputs))
     with _client(scheduler, workers) as client:
         futures = []
         for b in blocks:
-            data = None if path else client.scatter(np.asarray(tr.data[b.lo:b.hi]))
+            data = None if path else client.scatter(np.asarray(tr.data[b.pre:b.hi]))
             futures.append(client.submit(_block_task, b, data, pure=False))
         results = client.gather(futures)
     return _assemble(results, s, record_start_ns=int(tr.stats.starttime.ns),

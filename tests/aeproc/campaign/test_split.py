@@ -18,10 +18,19 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from obspy import Stream, Trace, UTCDateTime
 
-from aeproc.campaign.split import detect_split, find_cut, plan_split, quiet_gap_samples
+from aeproc.campaign.split import (
+    _tail_windows,
+    detect_split,
+    find_cut,
+    plan_split,
+    plan_stalta_split,
+    quiet_gap_samples,
+    stalta_cuts,
+)
 from aeproc.core.errors import AeprocError
 from aeproc.detection.detector import detect
 from aeproc.detection.noise import trace_threshold
+from aeproc.detection.stalta import kernel_spec, onsets
 from aeproc.settings import Detection
 
 FS = 1e6
@@ -52,8 +61,8 @@ def _record(seed: int, duration_s: float = 2.0, *, edges_s: float | None = 0.25,
                                                "starttime": UTCDateTime(2024, 1, 1, 0, 0, 1)})
 
 
-def _assert_serial(split: pd.DataFrame, serial: pd.DataFrame) -> None:
-    assert len(serial) > 100  # a record with many hits, or the comparison says little
+def _assert_serial(split: pd.DataFrame, serial: pd.DataFrame, min_hits: int = 100) -> None:
+    assert len(serial) > min_hits  # a record with many hits, or the comparison says little
     pd.testing.assert_frame_equal(split, serial, check_exact=True)  # exact: no tolerance
     assert split.attrs == serial.attrs
 
@@ -175,7 +184,6 @@ def test_file_source_each_worker_reads_its_block(client, tmp_path, trace):
 
 
 @pytest.mark.parametrize(("kw", "match"), [
-    ({"settings": Detection().with_options(method="recursive_stalta")}, "STA/LTA"),
     ({"settings": Detection().with_options(noise_window_s=0.5)}, "noise_window_s = 0.5"),
     ({"block_s": 0.0}, "block_s = 0.0 must be"),
     ({"block_s": float("nan")}, "block_s = nan must be"),
@@ -190,6 +198,21 @@ def test_bad_options_one_line(kw, match):
     assert "\n" not in str(err.value)
 
 
+def test_the_tails_reach_copy_agrees_with_tails():
+    # split.py copies tails._setup's window rule (until tails.py offers it): the copy must
+    # give the windows tail_energies uses, at several rates (exact integers)
+    import inspect
+
+    from aeproc.detection import tails
+
+    src = inspect.getsource(tails._setup)
+    assert "w = max(8, round(ENVELOPE_WINDOW_S * fs))" in src
+    assert "n_tail = max(w, round(TAIL_MAX_S * fs))" in src
+    for fs in (1e5, 1e6, 2.5e6, 10e6):
+        w = max(8, round(tails.ENVELOPE_WINDOW_S * fs))
+        assert _tail_windows(fs) == (w, max(w, round(tails.TAIL_MAX_S * fs)))
+
+
 def test_refuses_gaps_and_several_traces():
     a = Trace(np.zeros(1000, dtype=np.float32), header={"sampling_rate": FS})
     masked = a.copy()
@@ -200,3 +223,115 @@ def test_refuses_gaps_and_several_traces():
         with pytest.raises(AeprocError, match=match) as err:
             detect_split(src, Detection().with_options(threshold_V=1.0))
         assert "\n" not in str(err.value)
+
+
+# --- STA/LTA: a serial pre-pass gives the kernels' state at each block's start ----------
+
+#: the three STA/LTA passes (frozen, plain recursive, classic), a 50 ms LTA: 50 000 samples
+#: of warm-up at 1 MHz, longer than a 40 ms block, so a block starts inside it
+STALTA = {
+    "frozen": {"method": "recursive_stalta", "lta_s": 0.05},
+    "recursive": {"method": "recursive_stalta", "freeze_lta": False, "lta_s": 0.05},
+    "classic": {"method": "classic_stalta", "lta_s": 0.05, "max_len_s": 2e-3},
+}
+BLOCK = 40_000  # samples: the block length the STA/LTA record is built around
+
+
+@pytest.fixture(scope="module")
+def stalta_trace() -> Trace:
+    """1.5 s: noise σ = 1 mV, Poisson bursts (50/s: an STA/LTA hit with its 10 ms reach
+    leaves quiet points), a burst straddling every 40 ms edge and one just before every
+    40 ms block's start (``edge − margin``), so the resumed passes start inside triggers."""
+    from aeproc.campaign.split import split_margin_samples
+
+    rng = np.random.default_rng(4)
+    n = int(1.5 * FS)
+    x = rng.normal(0.0, 1e-3, n)
+    margin = split_margin_samples(Detection().with_options(**STALTA["frozen"]), fs=FS)
+    times = list(rng.integers(0, n - 1, rng.poisson(75)))
+    times += [e - int(rng.integers(1, 400)) for e in range(BLOCK, n, BLOCK)]
+    times += [e - margin - 40 for e in range(2 * BLOCK, n, BLOCK)]
+    for t0 in times:
+        _burst(x, int(t0), 10 ** rng.uniform(-2.0, -0.5), rng.uniform(1e5, 3e5),
+               rng.uniform(1e-4, 5e-4))
+    return Trace(x.astype(np.float32), header={"sampling_rate": FS,
+                                               "starttime": UTCDateTime(2024, 1, 1, 0, 0, 1)})
+
+
+def _naive_stalta_cut(on, end, edge, gap, n):
+    for q in range(edge, n):
+        if all(e < q - gap for o, e in zip(on, end, strict=True) if o < q):
+            return q
+    return n
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.tuples(st.integers(0, 5), st.integers(0, 12)), max_size=15),
+       st.lists(st.integers(0, 199), min_size=1, max_size=8), st.integers(0, 20))
+def test_stalta_cuts_are_the_first_quiet_points(steps, edges, gap):
+    # sorted, non-overlapping windows [on, end] as trigger_onset gives them
+    on, end, t = [], [], 0
+    for skip, length in steps:
+        t += skip + 1
+        on.append(t)
+        end.append(t + length)
+        t += length
+    n = 200
+    got = stalta_cuts(np.array(on, dtype=np.int64), np.array(end, dtype=np.int64),
+                      sorted(edges), gap=gap, n=n)
+    assert got.tolist() == [_naive_stalta_cut(on, end, e, gap, n) for e in sorted(edges)]
+
+
+@pytest.mark.parametrize("name", list(STALTA))
+def test_stalta_plan_starts_inside_hits_and_the_warm_up(stalta_trace, name):
+    # the resumed passes really start where a fresh one would fail: inside the warm-up
+    # (the first nlta samples) and inside a trigger; the cuts are quiet
+    s = Detection().with_options(**STALTA[name])
+    spec = kernel_spec(s, fs=FS)
+    x = stalta_trace.data
+    on, off = onsets(x, nsta=spec.nsta, nlta=spec.nlta, levels=spec.levels,
+                     method=spec.method, max_len=spec.max_len)
+    end = np.minimum(off, len(x) - 1)
+    plan = plan_stalta_split(on, off, s, fs=FS, n=len(x), block_samples=BLOCK)
+    starts = plan.starts[1:]
+    assert ((starts > 0) & (starts < spec.nlta)).sum() >= 1
+    inside = [(on < a) & (a <= end) for a in starts]
+    assert sum(bool(m.any()) for m in inside) >= 3
+    gap = plan.gap_samples
+    assert gap >= 10_000  # the tails' 10 ms reach at 1 MHz (no HDT/HLT term for STA/LTA)
+    for q in plan.cuts[1:-1]:
+        before = on < q
+        assert (end[before] < q - gap).all()
+    for k in range(1, len(plan)):
+        assert plan.starts[k] <= plan.cuts[k] - plan.margin_samples or plan.starts[k] == 0
+    assert int((plan.cuts[1:-1] % BLOCK != 0).sum()) >= 5  # cuts moved off the edges
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("block_s", [0.04, 0.013, 0.25])
+@pytest.mark.parametrize("name", list(STALTA))
+def test_stalta_split_equals_serial(client, stalta_trace, name, block_s):
+    s = Detection().with_options(event_window_s=1e-4, **STALTA[name])
+    _assert_serial(detect_split(stalta_trace, s, scheduler=client, block_s=block_s),
+                   detect(stalta_trace, s), min_hits=80)
+
+
+@pytest.mark.slow
+@settings(max_examples=4, deadline=None, suppress_health_check=list(HealthCheck))
+@given(block_s=st.floats(0.011, 0.5), name=st.sampled_from(list(STALTA)))
+def test_stalta_split_equals_serial_any_block(client, stalta_trace, block_s, name):
+    s = Detection().with_options(onset="aic", **STALTA[name])
+    _assert_serial(detect_split(stalta_trace, s, scheduler=client, block_s=block_s),
+                   detect(stalta_trace, s), min_hits=80)
+
+
+@pytest.mark.slow
+def test_stalta_split_on_one_worker_from_a_file(tmp_path, stalta_trace):
+    # the classic pass needs the nlta samples before each block's start: each task reads
+    # them from the file with its block
+    from aeproc.io import read, write
+
+    path = write(Stream([stalta_trace]), tmp_path / "long.h5")
+    s = Detection().with_options(**STALTA["classic"])
+    _assert_serial(detect_split(path, s, workers=1, block_s=0.04), detect(read(path), s),
+                   min_hits=80)
