@@ -8,6 +8,9 @@ Layout (``campaign.toml``; paths and globs are relative to its folder)::
     seed = 0                      # the rng of every experiment's process() (default 0)
     x_field = "normal_stress_Pa"  # what the campaign report plots against (default)
     experiment_reports = true     # an HTML report per experiment (default true)
+    split = true                  # long AE records detected across the cluster (default)
+    split_min_s = 600.0           # ... those at least this long (default 600 s)
+    split_block_s = 10.0          # ... in blocks of about this length (default 10 s)
 
     [processing]                  # shared: the tables of an experiment's [processing]
     [processing.jumps]
@@ -21,6 +24,13 @@ Layout (``campaign.toml``; paths and globs are relative to its folder)::
 Settings of one experiment, each layer key by key over the one before:
 :class:`aeproc.settings.Processing` defaults < the experiment file's ``[processing]`` <
 the campaign's ``[processing]`` < ``[overrides.<name>.processing]``.
+
+Splitting (:func:`aeproc.campaign.split.detect_split`): with ``split = true`` an
+experiment's AE role recorded as one gap-free trace of at least ``split_min_s`` — or of at
+least two blocks when the campaign has fewer experiments to run than the cluster has
+workers — is detected in blocks of ``split_block_s`` across the cluster, and the catalog
+(equal, bit for bit, to the one the experiment's own run detects) is handed to
+:func:`aeproc.pipeline.process` (``catalogs=``); nothing else changes.
 
 Fields of one experiment (the summary table's columns, the report's x axes): the
 experiment's ``normal_stress_Pa``, ``displacement_rate_m_per_s``, ``shear_area_m2``, the
@@ -46,7 +56,10 @@ from aeproc.settings import Processing
 __all__ = ["DEFAULT_X_FIELD", "Campaign", "CampaignExperiment"]
 
 DEFAULT_X_FIELD = "normal_stress_Pa"
-_CAMPAIGN_KEYS = ("name", "experiments", "seed", "x_field", "experiment_reports")
+_CAMPAIGN_KEYS = ("name", "experiments", "seed", "x_field", "experiment_reports", "split",
+                  "split_min_s", "split_block_s")
+#: Defaults of the splitting keys: records of 10 min or more, in blocks of 10 s.
+DEFAULT_SPLIT_MIN_S = 600.0
 _TOP = ("campaign", "processing", "overrides")
 _OVERRIDE_KEYS = ("processing", "fields")
 _SHEAR_FIELDS = ("normal_stress_Pa", "displacement_rate_m_per_s", "shear_area_m2")
@@ -89,6 +102,9 @@ class Campaign:
     x_field: str = DEFAULT_X_FIELD
     experiment_reports: bool = True
     path: Path | None = None
+    split: bool = True
+    split_min_s: float = DEFAULT_SPLIT_MIN_S
+    split_block_s: float = 10.0
 
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> Campaign:
@@ -125,6 +141,11 @@ class Campaign:
         if not isinstance(reports, bool):
             raise AeprocError(f"{source}: [campaign] experiment_reports = {reports!r}: must be "
                               "true or false")
+        split = head.get("split", True)
+        if not isinstance(split, bool):
+            raise AeprocError(f"{source}: [campaign] split = {split!r}: must be true or false")
+        split_min_s = _seconds(source, head, "split_min_s", DEFAULT_SPLIT_MIN_S, zero=True)
+        split_block_s = _seconds(source, head, "split_block_s", 10.0, zero=False)
         tomls = _expand(source, head.get("experiments"), Path(base_dir))
         shared = doc.get("processing", {})
         if not isinstance(shared, dict):
@@ -146,13 +167,28 @@ class Campaign:
             raise AeprocError(f"{source}: [campaign] x_field = {x_field!r}: not a field of any "
                               f"experiment; allowed: {', '.join(known)}")
         return cls(name=name, experiments=tuple(exps), seed=seed, x_field=x_field,
-                   experiment_reports=reports, path=path)
+                   experiment_reports=reports, path=path, split=split,
+                   split_min_s=split_min_s, split_block_s=split_block_s)
 
     def inputs(self) -> list[Path]:
         """Every file the campaign reads (campaign file, experiment files, recordings)."""
         files = [self.path.resolve()] if self.path else []
         files += [p for e in self.experiments for p in e.inputs]
         return list(dict.fromkeys(files))
+
+
+def _seconds(source: str, head: dict[str, Any], key: str, default: float, *,
+             zero: bool) -> float:
+    """A [campaign] duration in seconds: a number ≥ 0 (``zero``) or > 0; ``inf`` allowed."""
+    import math
+
+    v = head.get(key, default)
+    if (isinstance(v, bool) or not isinstance(v, int | float) or math.isnan(v)
+            or v < 0 or (v == 0 and not zero) or (math.isinf(v) and not zero)):
+        allowed = "a number of seconds ≥ 0 (inf: never)" if zero else \
+            "a finite number of seconds > 0"
+        raise AeprocError(f"{source}: [campaign] {key} = {v!r}: must be {allowed}")
+    return float(v)
 
 
 def _keys(source: str, where: str, table: dict[str, Any], allowed: tuple[str, ...]) -> None:

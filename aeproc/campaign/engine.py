@@ -170,19 +170,36 @@ def run_campaign(campaign: Campaign | str | os.PathLike[str], out_dir: str | os.
         (result.skipped if is_done(s) else todo).append(s)
     result.skipped = [s.name for s in result.skipped]
     if todo:
-        _submit(todo, scheduler, workers, result, progress=progress, desc=c.name)
+        _submit(todo, scheduler, workers, result, progress=progress, desc=c.name,
+                split=(c.split_min_s, c.split_block_s) if c.split else None)
     _finish(c, specs, result)
     return result
 
 
+def _split_specs(todo: list[TaskSpec], split: tuple[float, float] | None,
+                 n_workers: int) -> list[TaskSpec]:
+    """The tasks with their splitting threshold: records of ``split_min_s`` or more, or of
+    two blocks or more when fewer experiments than workers run (the cores would idle)."""
+    from dataclasses import replace
+
+    if split is None:
+        return todo
+    min_s, block_s = split
+    if len(todo) < n_workers:
+        min_s = min(min_s, 2 * block_s)
+    return [replace(s, split_min_s=min_s, split_block_s=block_s) for s in todo]
+
+
 def _submit(todo: list[TaskSpec], scheduler: Any, workers: int | None, result: CampaignResult,
-            *, progress: bool | None, desc: str) -> None:
+            *, progress: bool | None, desc: str,
+            split: tuple[float, float] | None = None) -> None:
     from distributed import as_completed
     from tqdm.auto import tqdm
 
     show = sys.stderr.isatty() if progress is None else bool(progress)
     with _client(scheduler, workers) as client, \
             tqdm(total=len(todo), desc=desc, unit="experiment", disable=not show) as bar:
+        todo = _split_specs(todo, split, len(client.scheduler_info().get("workers", {})))
         futures = {client.submit(run_task, s, key=f"aeproc-campaign-{s.name}-{s.key[:16]}",
                                  pure=False): s for s in todo}
         for fut in as_completed(futures):

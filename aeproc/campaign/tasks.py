@@ -17,6 +17,18 @@ the campaign catalog ``OUT/catalog/experiment=<name>/part-0.parquet``; and LAST,
 ``manifest.json`` holding the key and the files. An experiment is done when its manifest
 holds the current key and every file it lists exists (:func:`is_done`); a task starts by
 removing its old manifest and partition, so a killed task is never mistaken for done.
+
+**Long records across the cluster.** With :attr:`TaskSpec.split_min_s` set (the engine sets
+it from the campaign's ``split`` keys), each AE role recorded as one gap-free trace at
+least that long is detected first with :func:`aeproc.campaign.split.detect_split` on the
+task's own cluster (``distributed.worker_client``: the task leaves its worker thread while
+the blocks run on every worker), with the experiment's effective detection settings, and
+the catalog is handed to :func:`aeproc.pipeline.process` (``catalogs=``), which then does
+not detect that role. The catalog is the one ``process`` would detect, bit for bit, so the
+outputs are the same; ``settings.toml`` and the report say the catalog was supplied. Not
+split (detected by ``process`` as usual): several traces of one role, gaps, a noise track
+(``noise_window_s``), a task run outside a Dask worker. The split is not part of the key:
+it changes how, not what.
 """
 
 from __future__ import annotations
@@ -31,7 +43,8 @@ from typing import Any
 from aeproc.core._util import atomic_path, sha256_file
 from aeproc.core._version import __version__
 
-__all__ = ["MANIFEST", "TaskSpec", "is_done", "partition_path", "run_task", "task_key"]
+__all__ = ["MANIFEST", "TaskSpec", "is_done", "partition_path", "run_task", "split_catalogs",
+           "task_key"]
 
 MANIFEST = "manifest.json"
 SUMMARY = "summary.json"
@@ -57,6 +70,11 @@ class TaskSpec:
         :func:`task_key` of the inputs and settings.
     fields : dict
         The experiment's fields (for its summary row).
+    split_min_s : float or None
+        AE records at least this long are detected across the cluster (module docstring);
+        None: never.
+    split_block_s : float
+        Their nominal block length (s).
     """
 
     name: str
@@ -67,6 +85,8 @@ class TaskSpec:
     report: bool
     key: str
     fields: dict[str, Any]
+    split_min_s: float | None = None
+    split_block_s: float = 10.0
 
     @property
     def folder(self) -> Path:
@@ -143,7 +163,8 @@ def _run(spec: TaskSpec) -> None:
             stale.unlink()
     cfg = Processing.from_dict(spec.processing, where=f"{spec.name}: [processing]")
     res = process(spec.toml, settings=cfg, rng=spec.seed,
-                  command_line=["aeproc campaign", spec.toml])
+                  command_line=["aeproc campaign", spec.toml],
+                  catalogs=split_catalogs(spec, cfg) or None)
     written: list[Path] = []
     for role, cat in sorted(res.catalogs.items()):
         written.append(catalog.save(cat, folder / f"catalog_{role}.parquet"))
@@ -170,3 +191,45 @@ def _run(spec: TaskSpec) -> None:
            "aeproc_version": __version__}
     with atomic_path(folder / MANIFEST) as tmp:  # last: marks the experiment done
         tmp.write_text(json.dumps(man, indent=1), encoding="utf-8")
+
+
+def split_catalogs(spec: TaskSpec, cfg: Any) -> dict[str, Any]:
+    """The catalogs of the experiment's long AE records, detected across the cluster.
+
+    ``cfg`` is the experiment's :class:`~aeproc.settings.Processing`. Returns role ->
+    catalog for every role split (module docstring); empty when none is (``split_min_s``
+    None, short records, not on a Dask worker).
+    """
+    if spec.split_min_s is None:
+        return {}
+    try:
+        from distributed import get_worker, worker_client
+
+        get_worker()
+    except (ImportError, ValueError):  # not on a Dask worker: process detects as usual
+        return {}
+    import numpy as np
+
+    from aeproc.campaign.split import detect_split
+    from aeproc.io.experiment import Experiment
+    from aeproc.pipeline import resolve_settings
+    from aeproc.settings.processing import ROLES
+
+    exp = Experiment.load(spec.toml)
+    stream = exp.read_stream()
+    detection = resolve_settings(exp, settings=cfg).detection
+    out: dict[str, Any] = {}
+    for role in ROLES:
+        trs = [t for t in stream if (t.stats.get("aeproc") or {}).get("role") == role]
+        if (len(trs) != 1 or isinstance(trs[0].data, np.ma.MaskedArray)
+                or detection[role].hits.noise_window_s is not None):
+            continue
+        tr = trs[0]
+        if tr.stats.npts / tr.stats.sampling_rate < max(spec.split_min_s,
+                                                        2 * spec.split_block_s):
+            continue
+        with worker_client() as client:  # the task leaves its thread: blocks on every worker
+            out[role] = detect_split(tr, detection[role], scheduler=client,
+                                     block_s=spec.split_block_s, roles=(role,),
+                                     displacement_rate_m_per_s=exp.displacement_rate_m_per_s)
+    return out

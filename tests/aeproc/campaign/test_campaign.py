@@ -210,3 +210,35 @@ def test_cli_runs_a_campaign_on_a_scheduler_address(campaign_file, reference, cl
                  client.scheduler.address])
     assert code == 0
     assert "0 ran, 3 skipped (done), 0 failed" in capsys.readouterr().out
+
+
+#: One experiment on the 2-worker cluster (fewer experiments than workers): its 6 s
+#: records (two blocks or more of 1 s) are detected across the cluster.
+SPLIT = CAMPAIGN.split("[overrides")[0].replace("experiment_reports = false",
+                                                "experiment_reports = false\nsplit_block_s = 1.0")
+
+
+def test_a_long_record_split_across_the_cluster_gives_identical_outputs(tmp_path, client):
+    camp = _make(tmp_path, names=("glass-30kPa",), text=SPLIT)
+    split = run_campaign(camp, tmp_path / "split", scheduler=client)
+    camp.write_text(SPLIT.replace("split_block_s = 1.0", "split = false"), encoding="utf-8")
+    whole = run_campaign(camp, tmp_path / "whole", scheduler=client)
+    assert split.ran == ["glass-30kPa"]
+    assert whole.ran == ["glass-30kPa"]
+    a, b = (tmp_path / o / "experiments" / "glass-30kPa" for o in ("split", "whole"))
+    # the split really ran: the settings file says which catalogs were handed in
+    text_a, text_b = ((f / "settings.toml").read_text(encoding="utf-8") for f in (a, b))
+    for role in ("lf", "hf"):
+        assert f"# {role} catalog supplied by the caller" in text_a
+        assert "supplied by the caller" not in text_b
+        # exact: detect_split's catalog is serial detect's, bit for bit (no tolerance)
+        ca, cb = (catalog.load(f / f"catalog_{role}.parquet") for f in (a, b))
+        pd.testing.assert_frame_equal(ca, cb, check_exact=True)
+        assert len(cb) >= (10 if role == "hf" else 1)  # hits to compare (LF: few)
+    pd.testing.assert_frame_equal(pq.read_table(partition_path(tmp_path / "split", "glass-30kPa"))
+                                  .to_pandas(),
+                                  pq.read_table(partition_path(tmp_path / "whole", "glass-30kPa"))
+                                  .to_pandas(), check_exact=True)
+    # every number of the summary row (exponents, b-values, stacks, p-value): equal
+    row_a, row_b = (json.loads((f / "summary.json").read_text(encoding="utf-8")) for f in (a, b))
+    assert json.dumps(row_a, sort_keys=True) == json.dumps(row_b, sort_keys=True)

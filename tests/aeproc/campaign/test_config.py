@@ -71,10 +71,39 @@ def test_layers_and_fields(root):
     (('name = "beads"', 'name = "no spaces"'), r"name = 'no spaces': must be"),
     (('experiments = ["runs/*/experiment.toml"]', "experiments = []"),
      r"experiments = \[\]: must be a non-empty list"),
+    (("[campaign]", "[campaign]\nsplit = 1"), r"split = 1: must be true or false"),
+    (("[campaign]", "[campaign]\nsplit_min_s = -1.0"),
+     r"split_min_s = -1\.0: must be a number of seconds ≥ 0 \(inf: never\)"),
+    (("[campaign]", "[campaign]\nsplit_min_s = nan"), r"split_min_s = nan: must be"),
+    (("[campaign]", "[campaign]\nsplit_block_s = 0.0"),
+     r"split_block_s = 0\.0: must be a finite number of seconds > 0"),
+    (("[campaign]", "[campaign]\nsplit_block_s = inf"), r"split_block_s = inf: must be"),
 ])
 def test_bad_campaign_files_are_one_line_errors(root, change, match):
     with pytest.raises((AeprocError, FileNotFoundError), match=match):
         _load(root, GOOD.replace(*change))
+
+
+def test_split_keys_default_and_read(root):
+    c = _load(root, GOOD)
+    assert (c.split, c.split_min_s, c.split_block_s) == (True, 600.0, 10.0)
+    c = _load(root, GOOD.replace("[campaign]", "[campaign]\nsplit = false\nsplit_min_s = inf\n"
+                                               "split_block_s = 2"))
+    assert (c.split, c.split_min_s, c.split_block_s) == (False, float("inf"), 2.0)
+
+
+def test_split_threshold_follows_the_worker_count():
+    # fewer experiments than workers: records of two blocks are split (cores would idle)
+    from aeproc.campaign.engine import _split_specs
+    from aeproc.campaign.tasks import TaskSpec
+
+    spec = TaskSpec(name="a", toml="a.toml", processing={}, seed=0, out_dir=".", report=False,
+                    key="k", fields={})
+    assert _split_specs([spec], None, 4) == [spec]  # split = false: never
+    (one,) = _split_specs([spec], (600.0, 10.0), 2)
+    assert (one.split_min_s, one.split_block_s) == (20.0, 10.0)
+    many = _split_specs([spec] * 3, (600.0, 10.0), 2)
+    assert {s.split_min_s for s in many} == {600.0}
 
 
 def test_duplicate_experiment_names_are_refused(root, tmp_path):
