@@ -1,6 +1,9 @@
 """Campaigns on dask.distributed: scaling from 1 to 2 workers, per-task overhead, memory.
 
-A campaign of 8 synthetic experiments: two short scenes synthesized with
+Two campaigns of 8 synthetic experiments each: **long** experiments (20 s of 1 MHz AE
+each; 10 s with ``--quick``), where the per-experiment work dominates as in a lab's
+minutes-to-hours tests, and **short** ones (1 s each), where the fixed per-task costs do
+(the per-task-overhead regime). Each campaign: two scenes synthesized with
 :func:`aeproc.synthesis.synth.synth` (presets ``glass-1mm-30kPa`` and ``glass-4mm-60kPa``),
 each listed by four experiment files (30–60 kPa) that read its ``waveforms.h5``; no
 per-experiment HTML reports (the figures would dominate), small stacks (``n_boot = 50``,
@@ -15,10 +18,13 @@ Memory: peak resident memory (``VmHWM``) of the scheduler and of each worker. Ev
 is the best of ``REPEAT`` (3), the 1- and 2-worker runs interleaved on two clusters open
 at once, so a change in the machine's load hits both.
 
-The split row: one long synthetic 1 MHz record (15 s; 6 s with ``--quick``) in an HDF5
+The split rows: one long synthetic 1 MHz record (15 s; 6 s with ``--quick``) in an HDF5
 file, :func:`aeproc.campaign.split.detect_split` on 1 and 2 workers (each worker
 memory-maps the file and reads its blocks), each catalog checked equal to serial
-``detect`` bit for bit, serial ``detect`` timed in this process for reference.
+``detect`` bit for bit, serial ``detect`` timed in this process for reference; once with
+the threshold detector, once with STA/LTA (the default frozen recursive STA/LTA), for which
+the serial pre-pass (:func:`aeproc.detection.stalta.onsets_and_states` over the whole
+record, what ``detect_split`` runs in the client before any block) is timed alone too.
 
 Usage::
 
@@ -44,6 +50,11 @@ N_EXPERIMENTS = 8
 SCENES = ("glass-1mm-30kPa", "glass-4mm-60kPa")
 #: Timed runs per configuration (the best is reported: the machine is shared).
 REPEAT = 3
+#: Timed runs of the long-experiment campaign (each is minutes of CPU).
+REPEAT_LONG = 1 if "--quick" in sys.argv[1:] else 2
+#: Record length (s) of each experiment of the long and the short campaign.
+LONG_S = 10.0 if "--quick" in sys.argv[1:] else 20.0
+SHORT_S = 1.0
 #: ``--split-only``: only the split row (for re-measuring it alone).
 SPLIT_ONLY = "--split-only" in sys.argv[1:]
 #: Nominal block of the split record (s): 12 tasks of the quick record, 30 of the full one.
@@ -147,16 +158,16 @@ def _overheads(client: Any, campaign: Path, out: Path) -> dict[str, float]:
             "scheduler_mb": client.run_on_scheduler(_vmhwm_mb)}
 
 
-def _run_campaigns(root: Path, campaign: Path, clients: dict[int, Any]
+def _run_campaigns(root: Path, campaign: Path, clients: dict[int, Any], *, repeat: int
                    ) -> dict[int, dict[str, float]]:
-    """Best of ``REPEAT`` campaign runs per worker count, the counts interleaved."""
+    """Best of ``repeat`` campaign runs per worker count, the counts interleaved."""
     import cloudpickle
 
     cloudpickle.register_pickle_by_value(sys.modules[__name__])
     for w, c in clients.items():
         _warm(root, c, str(w))
     best: dict[int, dict[str, float]] = {w: {"wall": float("inf")} for w in clients}
-    for rep in range(REPEAT):
+    for rep in range(repeat):
         for w, c in clients.items():
             wall, cpu = _campaign_once(c, campaign, root / f"out-{w}-{rep}")
             if wall < best[w]["wall"]:
@@ -185,7 +196,27 @@ def _long_record(path: Path, duration_s: float, seed: int = 0) -> Path:
     return write(Stream([tr]), path)
 
 
-def _run_split(root: Path, duration_s: float, clients: dict[int, Any]) -> dict[str, Any]:
+def _prepass_s(path: Path, settings: Any) -> float:
+    """The STA/LTA pre-pass ``detect_split`` runs in the client, timed alone (best of
+    ``REPEAT``): the whole record read and run through the compiled kernel, with the states
+    at the block starts."""
+    from aeproc.campaign.split import stalta_state_samples
+    from aeproc.detection.stalta import kernel_spec, onsets_and_states
+    from aeproc.io import read
+
+    best = float("inf")
+    for _ in range(REPEAT):
+        t0 = time.perf_counter()
+        tr = read(path)[0]
+        fs, n = tr.stats.sampling_rate, len(tr.data)
+        at = stalta_state_samples(n, settings, fs=fs, block_samples=round(SPLIT_BLOCK_S * fs))
+        onsets_and_states(tr.data, kernel_spec(settings, fs=fs), at)
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def _run_split(root: Path, duration_s: float, clients: dict[int, Any],
+               settings: Any = None) -> dict[str, Any]:
     """One long record through ``detect_split`` (best of ``REPEAT``, counts interleaved),
     checked equal to serial ``detect``; serial ``detect`` timed in this process."""
     import pandas as pd
@@ -194,14 +225,18 @@ def _run_split(root: Path, duration_s: float, clients: dict[int, Any]) -> dict[s
     from aeproc.detection.detector import detect
     from aeproc.io import read
 
-    path = _long_record(root / "long.h5", duration_s)
-    warm = _long_record(root / "warm.h5", 0.3, seed=1)
+    path = root / "long.h5"
+    if not path.exists():
+        _long_record(path, duration_s)
+    warm = root / "warm.h5"
+    if not warm.exists():
+        _long_record(warm, 0.3, seed=1)
     for c in clients.values():  # compile the kernels on every worker, outside the timing
-        detect_split(warm, scheduler=c, block_s=0.05)
+        detect_split(warm, settings, scheduler=c, block_s=0.05)
     serial_s, serial = float("inf"), None
     for _ in range(REPEAT):
         t0 = time.perf_counter()
-        serial = detect(read(path))
+        serial = detect(read(path), settings)
         serial_s = min(serial_s, time.perf_counter() - t0)
     best = {w: float("inf") for w in clients}
     share = {}
@@ -209,15 +244,19 @@ def _run_split(root: Path, duration_s: float, clients: dict[int, Any]) -> dict[s
         for w, c in clients.items():
             cpu0 = sum(c.run(_cpu_s).values())
             t0 = time.perf_counter()
-            cat = detect_split(path, scheduler=c, block_s=SPLIT_BLOCK_S)
+            cat = detect_split(path, settings, scheduler=c, block_s=SPLIT_BLOCK_S)
             wall = time.perf_counter() - t0
             if wall < best[w]:
                 best[w] = wall
                 share[w] = (sum(c.run(_cpu_s).values()) - cpu0) / (wall * w)
             pd.testing.assert_frame_equal(cat, serial, check_exact=True)
     n_blocks = len(range(0, int(duration_s * 1e6), int(SPLIT_BLOCK_S * 1e6)))
-    return {"serial": serial_s, "walls": best, "share": share, "hits": len(serial),
-            "blocks": n_blocks, "mb": duration_s * 1e6 * 4 / 1e6}
+    out = {"serial": serial_s, "walls": best, "share": share, "hits": len(serial),
+           "blocks": n_blocks, "mb": duration_s * 1e6 * 4 / 1e6,
+           "method": "threshold" if settings is None else settings.method}
+    if settings is not None and settings.method != "threshold":
+        out["prepass"] = _prepass_s(path, settings)
+    return out
 
 
 def _split_text(sp: dict[str, Any], duration_s: float) -> str:
@@ -229,35 +268,25 @@ def _split_text(sp: dict[str, Any], duration_s: float) -> str:
     for w, wall in walls.items():
         rows.append(f"| `detect_split`, {w} worker(s) | {wall:.2f} | {sp['mb'] / wall:.1f} | "
                     f"{sp['mb'] / wall / w:.1f} | {sp['share'][w]:.2f} |")
+    pre = ""
+    if "prepass" in sp:
+        rows.append(f"| STA/LTA pre-pass alone (this process: read + kernel) | "
+                    f"{sp['prepass']:.2f} | {sp['mb'] / sp['prepass']:.0f} | | |")
+        pre = (f" The serial pre-pass is {sp['prepass'] / sp['serial']:.1%} of serial "
+               f"`detect` and {sp['prepass'] / walls[2]:.1%} of the 2-worker split's wall.")
     return "\n\n".join([
-        "### one long record split across workers",
+        f"### one long record split across workers: {sp['method']}",
         f"{duration_s:g} s of one 1 MHz float32 channel ({sp['mb']:.0f} MB in an HDF5 file, "
         f"memory-mapped by each worker), {sp['hits']} hits, nominal blocks of "
-        f"{SPLIT_BLOCK_S:g} s ({sp['blocks']} tasks), default detection settings. Speed-up "
-        f"1 → 2 workers: **{walls[1] / walls[2]:.2f}×** (goal ≥ 1.8×); each split catalog was "
-        "checked equal to the serial one (`assert_frame_equal(check_exact=True)`).",
+        f"{SPLIT_BLOCK_S:g} s ({sp['blocks']} tasks), method {sp['method']!r}, otherwise "
+        f"default detection settings. Speed-up 1 → 2 workers: "
+        f"**{walls[1] / walls[2]:.2f}×** (goal ≥ 1.8×); each split catalog was checked equal "
+        f"to the serial one (`assert_frame_equal(check_exact=True)`).{pre}",
         "\n".join(rows)])
 
 
-def main(quick: bool = False) -> str:
-    """Run the campaign benchmark and return the markdown section."""
-    duration_s = 0.5 if quick else 1.0
-    split_s = 6.0 if quick else 15.0
-    load0 = os.getloadavg()
-    root = Path(tempfile.mkdtemp(prefix="aeproc-bench-campaign-"))
-    try:
-        t0 = time.perf_counter()
-        campaign = None if SPLIT_ONLY else _experiments(root, duration_s)
-        synth_s = time.perf_counter() - t0
-        with _clusters((1, 2)) as clients:
-            sp = _run_split(root, split_s, clients)
-            if SPLIT_ONLY:
-                print(_split_text(sp, split_s), f"load {load0[0]:.1f} -> {os.getloadavg()[0]:.1f}")
-                return _split_text(sp, split_s)
-            runs = _run_campaigns(root, campaign, clients)
-    finally:
-        shutil.rmtree(root, ignore_errors=True)
-    load1 = os.getloadavg()
+def _campaign_text(runs: dict[int, dict[str, float]], duration_s: float, synth_s: float,
+                   repeat: int, what: str) -> str:
     one, two = runs[1], runs[2]
     rows = ["| workers | campaign wall (s) | per experiment (s) | worker CPU / (wall × workers) "
             "| no-op task (ms) | re-run, all done (s) | peak worker RSS (MB) | "
@@ -267,15 +296,53 @@ def main(quick: bool = False) -> str:
                     f"{r['cpu'] / (r['wall'] * w):.2f} | "
                     f"{1e3 * r['noop']:.2f} | {r['skip']:.2f} | {r['worker_mb']:.0f} | "
                     f"{r['scheduler_mb']:.0f} |")
+    return "\n\n".join([
+        f"### campaign, {what}",
+        f"{N_EXPERIMENTS} experiments of {duration_s:g} s synthetic 1 MHz record each (scenes "
+        f"{', '.join(SCENES)}; synthesis {synth_s:.0f} s, not timed). Speed-up 1 → 2 workers: "
+        f"**{one['wall'] / two['wall']:.2f}×** (goal ≥ 1.8×; best of {repeat} run(s) each, "
+        "the 1- and 2-worker runs interleaved, both clusters open in this process).",
+        "\n".join(rows)])
+
+
+def main(quick: bool = False) -> str:
+    """Run the campaign benchmark and return the markdown section."""
+    from aeproc.settings import Detection
+
+    split_s = 6.0 if quick else 15.0
+    load0 = os.getloadavg()
+    root = Path(tempfile.mkdtemp(prefix="aeproc-bench-campaign-"))
+    sections, loads = [], [f"{load0[0]:.1f}"]
+    try:
+        with _clusters((1, 2)) as clients:
+            sp = _run_split(root, split_s, clients)
+            loads.append(f"{os.getloadavg()[0]:.1f}")
+            print(_split_text(sp, split_s), f"(load {loads[-1]})", file=sys.stderr, flush=True)
+            sps = _run_split(root, split_s, clients, Detection().with_options(
+                method="recursive_stalta"))
+            loads.append(f"{os.getloadavg()[0]:.1f}")
+            print(_split_text(sps, split_s), f"(load {loads[-1]})", file=sys.stderr, flush=True)
+            if SPLIT_ONLY:
+                text = "\n\n".join([_split_text(sp, split_s), _split_text(sps, split_s),
+                                     f"load average (1 min): {' → '.join(loads)}"])
+                print(text)
+                return text
+            for what, dur, rep in (("long experiments", LONG_S, REPEAT_LONG),
+                                   ("short experiments (per-task overhead)", SHORT_S, REPEAT)):
+                t0 = time.perf_counter()
+                campaign = _experiments(root / f"c{dur:g}", dur)
+                synth_s = time.perf_counter() - t0
+                runs = _run_campaigns(root / f"c{dur:g}", campaign, clients, repeat=rep)
+                loads.append(f"{os.getloadavg()[0]:.1f}")
+                sections.append(_campaign_text(runs, dur, synth_s, rep, what))
+                print(sections[-1], f"(load {loads[-1]})", file=sys.stderr, flush=True)
+    finally:
+        shutil.rmtree(root, ignore_errors=True)
     text = "\n\n".join([
         "## campaign",
-        f"{N_EXPERIMENTS} experiments of {duration_s:g} s synthetic record (scenes "
-        f"{', '.join(SCENES)}; synthesis {synth_s:.0f} s, not timed below), "
-        f"{os.cpu_count()} cores, load average {load0[0]:.1f} before and {load1[0]:.1f} after "
-        f"(1 min). Speed-up 1 → 2 workers: **{one['wall'] / two['wall']:.2f}×** "
-        f"(goal ≥ 1.8×; best of {REPEAT} runs each, the 1- and 2-worker runs interleaved, "
-        "both clusters open in this process).",
-        "\n".join(rows),
+        f"{os.cpu_count()} cores; load average (1 min) before, between the parts and after: "
+        f"{' → '.join(loads)}.",
+        *sections,
         "Worker CPU / (wall × workers) is the share of the wall time the workers computed: "
         "near 1 when each worker had a core to itself, lower when other processes took "
         "the cores (then the speed-up says little about the engine).",
@@ -287,6 +354,7 @@ def main(quick: bool = False) -> str:
         "machine is shared with other work: "
         "absolute times are noisy, the ratio less so.",
         _split_text(sp, split_s),
+        _split_text(sps, split_s),
     ])
     print(text)
     return text
