@@ -15,7 +15,8 @@ every file carries its row count, and a file that was cut is an error on load):
   pyarrow, polars, DuckDB, Spark.
 - **CSV** (``.csv``): one header row (the column names, which carry the units)
   and one line per hit, floats in their shortest round-trip form, so
-  ``pandas.read_csv`` and spreadsheets open it as is. The metadata are in the
+  ``pandas.read_csv`` and spreadsheets open it as is (text fields are quoted where
+  needed; all of them when one holds a carriage return). The metadata are in the
   **sidecar** ``<name>.csv.json`` beside it (:func:`sidecar_path`): ``n_rows``,
   the ``sha256`` of the CSV file's bytes, ``columns``, ``dtypes``, ``units``,
   ``attrs``, ``aeproc_version``. :func:`load` checks the CSV against it; a CSV
@@ -261,9 +262,15 @@ def save(df: pd.DataFrame, path: str | os.PathLike[str], *, format: str | None =
 
 def _save_csv(df: pd.DataFrame, path: Path, meta: dict[str, Any]) -> None:
     # The data file is renamed last, after its sidecar (see the module docstring).
+    # The csv writer quotes a text field holding "\n" but not one holding a lone "\r",
+    # which readers take as a line end: then every text field (and the header) is quoted.
+    cr = any("\r" in str(c) for c in df.columns) or any(
+        df[c].astype(str).str.contains("\r", regex=False).any()
+        for c in df.columns if df[c].dtype.kind not in "biuf")
+    quoting = csv.QUOTE_NONNUMERIC if cr else csv.QUOTE_MINIMAL
     with atomic_path(path) as tmp:
         with open(tmp, "w", encoding="utf-8", newline="") as fh:
-            df.to_csv(fh, index=False, lineterminator="\n")
+            df.to_csv(fh, index=False, lineterminator="\n", quoting=quoting)
         _write_sidecar(path, meta, sha256_file(tmp))
 
 

@@ -438,3 +438,182 @@ def test_group_events_boundary_rounding_and_messages():
     with pytest.raises(AeprocError, match=_full("group_events needs an 'onset_ns' column")):
         group_events(pd.DataFrame({"onset_s": [0.0]}), window_s=1.0)
     assert group_events(df.iloc[:0], window_s=1.0).event_id.tolist() == []
+
+
+# --- second pass: the 79 survivors of the 2026-12 run (docs/mutation.md, catalog section) ---
+
+
+def test_group_events_int32_onsets_and_a_window_of_one_second_plus_1ns():
+    # an onset_ns column that is not int64 (int32, from another tool) is grouped in int64:
+    # 3 s = 3e9 ns does not fit an int32 sum; against the naive scan
+    t = [0, 5, 2_000_000_000]
+    df = pd.DataFrame({"onset_ns": np.array(t, dtype=np.int32)})
+    assert group_events(df, window_s=3.0).event_id.tolist() == _naive_events(t, 3_000_000_000)
+    # 1 s is 1_000_000_000 ns exactly: a hit 1 s + 1 ns after the first opens a new event
+    df = pd.DataFrame({"onset_ns": np.array([0, 1_000_000_000, 1_000_000_001], dtype=np.int64)})
+    assert group_events(df, window_s=1.0).event_id.tolist() == [0, 0, 1]
+
+
+def test_float32_and_float16_attrs_are_saved_as_floats(tmp_path):
+    # np.float64 is a Python float (json writes it itself); float32 / float16 go through the
+    # converter. 0.5 and 0.25 are exact in every float type.
+    df = _frame()
+    df.attrs = {"a": np.float32(0.5), "b": np.float16(0.25), "c": np.int32(7)}
+    for name in ("c.csv", "c.parquet", "c.h5"):
+        save(df, tmp_path / name)
+        back = load(tmp_path / name).attrs
+        assert back == {"a": 0.5, "b": 0.25, "c": 7}, name
+        assert type(back["a"]) is float, name
+
+
+_ASCII_LOCALE_SCRIPT = r'''
+import json, locale, shutil, sys, warnings
+from pathlib import Path
+import numpy as np, pandas as pd
+from aeproc.detection.catalog import load, save
+assert locale.getpreferredencoding(False).lower() in ("ansi_x3.4-1968", "ascii", "us-ascii")
+d = Path(sys.argv[1])
+df = pd.DataFrame({"trace_id": pd.Series(["\u00e9", "\u00fc"], dtype="str"), "k": np.arange(2)})
+df.attrs = {"note": "\u00e9"}
+save(df, d / "c.csv")
+back = load(d / "c.csv")
+pd.testing.assert_frame_equal(back, df, check_exact=True)
+assert back.attrs == {"note": "\u00e9"}
+shutil.copy(d / "c.csv", d / "plain.csv")  # no sidecar: read as a plain table
+with warnings.catch_warnings():
+    warnings.simplefilter("ignore")
+    assert load(d / "plain.csv").trace_id.tolist() == ["\u00e9", "\u00fc"]
+meta = json.loads((d / "c.csv.json").read_text(encoding="utf-8"))
+old = {k: meta[k] for k in ("columns", "dtypes", "attrs")}
+(d / "old.csv").write_bytes(b"# aeproc-catalog " + json.dumps(old).encode() + b"\n"
+                            + (d / "c.csv").read_bytes())
+pd.testing.assert_frame_equal(load(d / "old.csv"), df, check_exact=True)
+print("ok")
+'''
+
+
+def test_csv_catalogs_are_utf8_whatever_the_locale(tmp_path):
+    # a process whose locale encoding is ASCII (LC_ALL=C without PEP 538/540 coercion, as on
+    # a minimal container) writes and reads the CSV, its sidecar, a CSV without sidecar and
+    # the old layout in UTF-8: non-ASCII text round trips. The child imports the same aeproc
+    # as this process (PYTHONPATH) and inherits its environment.
+    import os
+    import subprocess
+    import sys
+
+    import aeproc
+
+    env = {**os.environ, "LC_ALL": "C", "LANG": "C", "PYTHONCOERCECLOCALE": "0",
+           "PYTHONUTF8": "0", "PYTHONIOENCODING": "utf-8",
+           "PYTHONPATH": str(Path(aeproc.__file__).parent.parent)}  # fmt: skip
+    script = tmp_path / "ascii_locale.py"
+    script.write_text(_ASCII_LOCALE_SCRIPT, encoding="ascii")  # \u escapes: no locale issue
+    out = subprocess.run([sys.executable, str(script), str(tmp_path)], env=env,
+                         capture_output=True, text=True, encoding="utf-8", timeout=120)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.strip() == "ok"
+
+
+@pytest.mark.parametrize("name", ["c.csv", "c.parquet", "c.h5"])
+def test_text_with_carriage_returns_and_line_feeds_round_trips(tmp_path, name):
+    # found by this pass: a lone "\r" was written unquoted, and the CSV then read as two rows
+    df = pd.DataFrame({"trace_id": pd.Series(["a\rb", "c\r\nd", "e\nf"], dtype="str"),
+                       "k": np.arange(3), "x": np.array([np.nan, 0.5, 1 / 3])})
+    save(df, tmp_path / name)
+    _same(load(tmp_path / name), df)
+    df2 = pd.DataFrame({"a\rb": [1, 2]})  # in a column name too
+    save(df2, tmp_path / name)
+    _same(load(tmp_path / name), df2)
+
+
+def test_old_layout_keeps_carriage_returns_inside_quoted_fields(tmp_path):
+    # the old layout is read through the already opened file: "\r\n" inside a quoted field
+    # must reach the parser untranslated
+    df = pd.DataFrame({"trace_id": pd.Series(["c\r\nd", "x"], dtype="str"), "k": np.arange(2)})
+    p = tmp_path / "c.csv"
+    save(df, p)
+    meta = json.loads(sidecar_path(p).read_text(encoding="utf-8"))
+    sidecar_path(p).unlink()
+    old = {k: meta[k] for k in ("columns", "dtypes", "attrs")}
+    p.write_bytes(b"# aeproc-catalog " + json.dumps(old).encode() + b"\n" + p.read_bytes())
+    _same(load(p), df)
+
+
+def test_a_csv_with_bytes_that_are_not_utf8_is_a_format_error(tmp_path):
+    # a damaged byte: the checksum differs, and counting its rows must not fail on decoding
+    p, _ = _save_csv(tmp_path)
+    raw = p.read_bytes()
+    p.write_bytes(raw.replace(b"0.1,", b"0.\xff,"))
+    with pytest.raises(FormatError, match="^" + re.escape(
+            f"catalog {str(p)!r} does not match its sidecar 'c.csv.json': SHA-256 ")):
+        load(p)
+
+
+def test_the_sidecar_is_indented_one_key_per_line(tmp_path):
+    # the sidecar is for people too (diffs, review): one key per line, indented by one space
+    _, side = _save_csv(tmp_path)
+    lines = side.read_text(encoding="utf-8").split("\n")
+    assert lines[:3] == ["{", ' "aeproc_format": "aeproc.catalog.csv-sidecar",',
+                         ' "aeproc_format_version": 1,']
+    assert lines[-2:] == ["}", ""]  # ends with a newline
+
+
+def test_parquet_without_pyarrow_says_what_to_install(tmp_path, monkeypatch):
+    import sys
+
+    monkeypatch.setitem(sys.modules, "pyarrow", None)  # "import pyarrow" raises ImportError
+    monkeypatch.setitem(sys.modules, "pyarrow.parquet", None)
+    with pytest.raises(AeprocError, match=_full(
+            "Parquet catalogs need pyarrow: pip install pyarrow")):
+        save(_frame(), tmp_path / "c.parquet")
+
+
+@pytest.mark.parametrize("name", ["c.csv", "c.parquet", "c.h5"])
+def test_the_index_is_not_saved(tmp_path, name):
+    # a filtered catalog (index 0, 2) loads with a fresh 0… index in every format
+    df = _frame().iloc[[0, 2]]
+    save(df, tmp_path / name)
+    back = load(tmp_path / name)
+    assert back.index.tolist() == [0, 1]
+    _same(back, df.reset_index(drop=True))
+
+
+def test_saving_hdf5_over_a_file_that_is_not_hdf5_replaces_it(tmp_path):
+    p = tmp_path / "c.h5"
+    p.write_bytes(b"an old text file")
+    save(_frame(), p)
+    _same(load(p), _frame())
+
+
+def test_hdf5_json_attributes_are_readable_text(tmp_path):
+    # h5dump / HDFView show the attribute as is: "é", not "\u00e9"
+    p = tmp_path / "c.h5"
+    save(_frame(), p)
+    with h5py.File(p, "r") as f:
+        assert '"note": "é"' in f["catalog"].attrs["attrs"]
+
+
+@pytest.mark.parametrize("name", ["c.csv", "c.parquet", "c.h5"])
+def test_object_and_string_columns_keep_text_that_looks_like_numbers(tmp_path, name):
+    # every value of "o" and "s" parses as a number (a reader that guesses would change them);
+    # "e" holds what readers take for missing values
+    df = pd.DataFrame({
+        "o": pd.Series(["007", "1e3", "-0", "5"], dtype=object),
+        "s": pd.Series(["007", "1.50", "-1", "+2"], dtype="string"),
+        "e": pd.Series(["", "NA", "nan", "null"], dtype="str"),
+        "k": np.arange(4),
+    })  # fmt: skip
+    save(df, tmp_path / name)
+    back = load(tmp_path / name)
+    _same(back, df)
+    assert all(type(v) is str for v in back.o)
+
+
+def test_a_csv_without_sidecar_that_is_empty_is_a_format_error(tmp_path):
+    p = tmp_path / "c.csv"
+    p.write_bytes(b"")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        with pytest.raises(FormatError, match="^" + re.escape(
+                f"{str(p)!r} is not a readable CSV table: ")):
+            load(p)
