@@ -180,7 +180,9 @@ class Drops:
 def _poly_at(s: np.ndarray, lo: int, hi: int, at: np.ndarray, deg: int) -> np.ndarray:
     """Least-squares polynomial through ``s[lo:hi]`` evaluated at samples ``at``.
 
-    The degree drops to what the samples support (a mean for fewer than 3); NaN if empty.
+    The degree drops to what the samples support, at least 3 samples per coefficient
+    (``min(deg, n // 3 - 1)``: a mean for fewer than 6 samples, a line for 6 to 8); NaN if
+    empty.
     """
     n = hi - lo
     at = np.asarray(at, dtype=np.float64)
@@ -284,9 +286,11 @@ def _measure(s: np.ndarray, D: np.ndarray, a: np.ndarray, b: np.ndarray, W: int)
         hi_a = a[k + 1] if k + 1 < a.size else s.size
         lo, hi = int(a[k]), int(b[k])
         idx = np.arange(lo, hi)
-        pre = _poly_at(s, max(lo_b, lo - W), lo, idx, 2)  # loading may curve (plastic phase)
+        # the before line also at lo − 1 (≥ lo_b, ≥ 0: D < lo_thr before sample L and between
+        # candidates): the fall-back onset below may be the sample just before the candidate
+        pre = _poly_at(s, max(lo_b, lo - W), lo, np.arange(lo - 1, hi), 2)  # may curve (plastic)
         post = _poly_at(s, hi, min(hi_a, hi + W), idx, 1)  # reloading starts straight (jamming)
-        drop = float(np.median(pre - post))
+        drop = float(np.median(pre[1:] - post))
         h = int(np.argmax(D[lo:hi]))  # the step: first sample after the largest box-mean drop
         if not np.isfinite(drop) or drop <= 0:
             onsets.append(lo + h)
@@ -294,13 +298,15 @@ def _measure(s: np.ndarray, D: np.ndarray, a: np.ndarray, b: np.ndarray, W: int)
             before.append(np.nan)
             after.append(np.nan)
             continue
-        up = np.flatnonzero(s[lo : lo + h] >= (pre - 0.1 * drop)[:h])
+        up = np.flatnonzero(s[lo : lo + h] >= (pre[1:] - 0.1 * drop)[:h])
         dn = np.flatnonzero(s[lo + h : hi] <= (post + 0.1 * drop)[h:])
-        on = lo + (int(up[-1]) if up.size else max(h - 1, 0))
+        # no sample above: the onset is the sample just before the step (lo − 1 when the step
+        # is the candidate's first sample), so that end ≥ onset + 1 always
+        on = lo + (int(up[-1]) if up.size else h - 1)
         en = lo + h + (int(dn[0]) if dn.size else 0)
         onsets.append(on)
         ends.append(en)
-        before.append(float(pre[on - lo]))
+        before.append(float(pre[on - lo + 1]))
         after.append(float(post[en - lo]))
     return Drops(np.asarray(onsets, dtype=np.int64), np.asarray(ends, dtype=np.int64),
                  np.asarray(before, dtype=np.float64), np.asarray(after, dtype=np.float64))
