@@ -14,13 +14,17 @@ may not reorder them.
 - :func:`fill_rows`: the tapered rows of the batched FFT (``x[a:a+m]·w``, zero padding);
 - :func:`spectral_rows`: per spectrum row ``X`` the power ``P = re² + im²``, its total,
   peak bin, centroid (mean or median, power or magnitude weights), band sums and the
-  OpenAE spectral sums, one or two passes over the row.
+  OpenAE spectral sums, one or two passes over the row;
+- :func:`peaks` and :func:`group_crossings`: the hit finding of
+  :mod:`aeproc.detection.hits` (each hit's peak with PDT semantics; crossings grouped into
+  hits by HDT, HLT and the maximum duration), the same integers as its NumPy/Python loops.
 """
 
 import numpy as np
 from numba import njit
 
-__all__ = ["fill_rows", "openae_time", "spectral_rows", "time_features"]
+__all__ = ["fill_rows", "group_crossings", "openae_time", "peaks", "spectral_rows",
+           "time_features"]
 
 # columns of time_features' float output
 T_AMP, T_ABS, T_SQ, T_PRE = 0, 1, 2, 3
@@ -199,3 +203,84 @@ def spectral_rows(X, f, bands, oa_bands, magnitude, median, openae, rolloff,
             for i in range(oa_bands[j, 0], oa_bands[j, 1]):
                 acc += P[i]
             out[r, N_S + nbands + j] = acc
+
+
+@njit(cache=True, nogil=True)
+def peaks(x, s, e, n_pdt, out):  # pragma: no cover (numba)
+    """``out[k] = s[k] +`` :func:`aeproc.detection.hits.peak_index` of ``|x[s[k]:e[k] + 1]|``.
+
+    ``n_pdt < 0``: the first maximum (``np.argmax``: the first NaN, if any). Otherwise the
+    last new running maximum before the first gap of more than ``n_pdt`` samples between
+    two new maxima (a NaN, as in ``np.maximum.accumulate``, stops any later new maximum).
+    """
+    for k in range(s.shape[0]):
+        a = s[k]
+        best = abs(np.float64(x[a]))
+        cur = a
+        if best != best:  # a NaN first: np.argmax's pick, and no later maximum
+            out[k] = a
+            continue
+        for i in range(a + 1, e[k] + 1):
+            v = abs(np.float64(x[i]))
+            if v != v:
+                if n_pdt < 0:
+                    cur = i
+                break
+            if v > best:
+                if n_pdt >= 0 and i - cur > n_pdt:
+                    break
+                best = v
+                cur = i
+        out[k] = cur
+
+
+@njit(cache=True, nogil=True)
+def group_crossings(c, seen, n_hdt, n_hlt, n_max, state, out_s, out_e):  # pragma: no cover
+    """:meth:`aeproc.detection.hits._HitGrouper.feed`'s grouping of sorted crossings ``c``.
+
+    ``state`` = (first sample a hit may trigger at, 1 if a hit is open, its trigger, its last
+    crossing), updated in place; ``n_max < 0``: no maximum duration. The hits closed are
+    written to ``out_s``, ``out_e`` (at most ``len(c) + 1``); returns their number.
+    """
+    n = c.shape[0]
+    nb = 0
+    breaks = np.empty(max(n - 1, 0), np.int64)  # j ≥ 1 where c[j] - c[j - 1] > n_hdt
+    for j in range(1, n):
+        if c[j] - c[j - 1] > n_hdt:
+            breaks[nb] = j
+            nb += 1
+    breaks = breaks[:nb]
+    dead_until, is_open, s, e = state[0], state[1], state[2], state[3]
+    m = 0
+    i = 0
+    while True:
+        if not is_open:
+            i = np.searchsorted(c, dead_until) if i < n else n
+            i = max(i, 0)
+            if i >= n:
+                break
+            s = c[i]
+            e = s
+            is_open = 1
+            i += 1
+        if i < n and c[i] - e <= n_hdt:  # the chain continues: up to the next break
+            b = np.searchsorted(breaks, i + 1)
+            j = breaks[b] if b < nb else n
+            if n_max >= 0:
+                j = min(j, np.searchsorted(c, s + n_max))
+            if j > i:
+                e = c[j - 1]
+                i = j
+        close = e + n_hdt + 1
+        if n_max >= 0:
+            close = min(close, s + n_max)
+        if i < n or close <= seen:  # over: its close sample seen, or a non-member follows
+            out_s[m] = s
+            out_e[m] = e
+            m += 1
+            dead_until = close + n_hlt
+            is_open = 0
+            continue
+        break
+    state[0], state[1], state[2], state[3] = dead_until, is_open, s, e
+    return m

@@ -1,17 +1,20 @@
-"""The compiled loops of :mod:`aeproc.detection.tails` (numba; imported on first use).
+"""The compiled loops of :mod:`aeproc.detection.tails` and :mod:`aeproc.detection.aic`
+(numba; imported on first use).
 
-Bit-identical to the NumPy formulation of that module: the moving mean from a sequential
-cumulative sum started at each hit's ``a`` (as ``np.cumsum``), the sums in NumPy's pairwise
-order (``pairwise``), ``np.interp``'s formula (``excess``); the logarithms and the decay
-fit's dot products are left to NumPy (its SIMD ``log`` and BLAS ``dot`` round otherwise).
-"""
+Bit-identical to the NumPy formulations of those modules: the moving mean from a
+sequential cumulative sum started at each hit's ``a`` (as ``np.cumsum``), the sums in
+NumPy's pairwise order (``pairwise``), ``np.interp``'s formula (``excess``); the AIC's
+padded-row mean, prefix sums, floored variances and first minimum (``aic_arguments``,
+``aic_picks``, as :func:`aeproc.detection.aic._curves`); the logarithms and the decay fit's
+dot products are left to NumPy (its SIMD ``log`` and BLAS ``dot`` round otherwise)"""
 
 import math
 
 import numpy as np
 from numba import njit
 
-__all__ = ["excess", "fill", "means", "pairwise", "scan"]
+__all__ = ["aic_arguments", "aic_picks", "excess", "fill", "means", "pairwise", "scan",
+           "slopes"]
 
 
 @njit(cache=True, nogil=True)
@@ -76,24 +79,36 @@ def pairwise(v, lo, n):  # pragma: no cover (numba)
 
 
 @njit(cache=True, nogil=True)
-def excess(r, gx, gv):  # pragma: no cover (numba)
-    """``tone_noise_excess(r)`` of one value: ``np.interp`` on the table ``gx``, ``gv``."""
+def slopes(gx, gv):  # pragma: no cover (numba)
+    """``np.interp``'s slope of every interval of the table ``gx``, ``gv`` (same formula)."""
+    out = np.empty(len(gx) - 1)
+    for j in range(len(gx) - 1):
+        out[j] = (gv[j + 1] - gv[j]) / (gx[j + 1] - gx[j])
+    return out
+
+
+@njit(cache=True, nogil=True)
+def excess(r, gx, gv, sl, j):  # pragma: no cover (numba)
+    """``tone_noise_excess(r)`` of one value (``np.interp`` on the table ``gx``, ``gv``; ``sl``
+    its :func:`slopes`), and the table interval it fell in.
+
+    The interval (``gx[lo] ≤ r < gx[lo + 1]``, unique on an increasing table) is searched
+    from ``j``, the previous sample's: the envelope moves a few intervals per sample, so this
+    walk is shorter than a bisection, and it ends on the same interval.
+    """
     last = len(gx) - 1
     if r > gx[last]:
-        return gv[last] * gx[last] / r
+        return gv[last] * gx[last] / r, j
     if r == gx[last]:
-        return gv[last]
+        return gv[last], j
     if r < gx[0]:
-        return gv[0]
-    lo, hi = 0, last
-    while hi - lo > 1:
-        mid = (lo + hi) // 2
-        if gx[mid] <= r:
-            lo = mid
-        else:
-            hi = mid
-    slope = (gv[lo + 1] - gv[lo]) / (gx[lo + 1] - gx[lo])
-    return slope * (r - gx[lo]) + gv[lo]
+        return gv[0], j
+    lo = min(max(j, 0), last - 1)
+    while lo > 0 and gx[lo] > r:
+        lo -= 1
+    while lo < last - 1 and gx[lo + 1] <= r:
+        lo += 1
+    return sl[lo] * (r - gx[lo]) + gv[lo], lo
 
 
 @njit(cache=True, nogil=True)
@@ -123,6 +138,7 @@ def scan(x, a, peak, end, limit, sig, w, n_tail, gx, gv, ints, sums, tbuf, pbuf)
     n = x.shape[0]
     h = w // 2
     e0 = math.sqrt(2.0 / math.pi)
+    sl = slopes(gx, gv)
     off = 0
     for k in range(a.shape[0]):
         ak = a[k]
@@ -172,12 +188,13 @@ def scan(x, a, peak, end, limit, sig, w, n_tail, gx, gv, ints, sums, tbuf, pbuf)
         ya = np.empty(b)
         ex = np.empty(b)
         y2 = np.empty(b)
+        jx = 0
         for i in range(b):
             ya[i] = abs(y[i])
             y2[i] = y[i] * y[i]
             if m[i] > quiet:
                 r = math.sqrt(2.0 * max(m[i] - s2, 0.0)) / s if s > 0 else 0.0
-                ex[i] = excess(r, gx, gv)
+                ex[i], jx = excess(r, gx, gv, sl, jx)
             else:
                 ex[i] = e0
         sums[k, 0] = pairwise(ya, 0, b)
@@ -194,3 +211,83 @@ def means(t, v, ints, out):  # pragma: no cover (numba)
         if cnt:
             out[k, 0] = pairwise(t, o, cnt) / cnt
             out[k, 1] = pairwise(v, o, cnt) / cnt
+
+
+@njit(cache=True, nogil=True)
+def aic_arguments(x, lo, n, width, floor_rel, row, c1, c2, vl, vr, ok):  # pragma: no cover
+    """The AIC's floored variances of hits ``r`` (:func:`aeproc.detection.aic._curves`' order).
+
+    Hit ``r`` is ``x[lo[r]:lo[r] + n[r]]`` zero-padded to ``width[r]``; its mean is the
+    pairwise sum of the padded row (as ``w.sum(axis=1)``), its prefix sums sequential (as
+    ``np.cumsum``). For ``k = 2 … n − 3`` (in hit order, packed) ``vl``, ``vr`` get
+    ``max(var(x[0:k]), floor)`` and ``max(var(x[k+1:N]), floor)`` (NaN-propagating, as
+    ``np.maximum``); ``ok[r]`` is 1 where the floor is > 0 (else the hit keeps its trigger
+    and has no values). Returns −1, or the first non-finite sample (in hit order).
+    """
+    off = 0
+    for r in range(lo.shape[0]):
+        a0, m, size = lo[r], n[r], width[r]
+        for i in range(m):
+            v = np.float64(x[a0 + i])
+            if not np.isfinite(v):
+                return a0 + i
+            row[i] = v
+        for i in range(m, size):
+            row[i] = 0.0
+        mean = pairwise(row, 0, size) / m
+        c1[0] = 0.0
+        c2[0] = 0.0
+        for i in range(m):
+            y = row[i] - mean
+            c1[i + 1] = c1[i] + y
+            c2[i + 1] = c2[i] + y * y
+        t1, t2 = c1[m], c2[m]
+        floor = floor_rel * t2 / m
+        if not floor > 0:
+            ok[r] = 0
+            continue
+        ok[r] = 1
+        for k in range(2, m - 2):
+            a = np.float64(k)
+            b = m - a - 1.0
+            q = c1[k] / a
+            v = c2[k] / a - q * q
+            vl[off] = floor if v < floor else v
+            s1 = t1 - c1[k + 1]
+            q = s1 / b
+            v = (t2 - c2[k + 1]) / b - q * q
+            vr[off] = floor if v < floor else v
+            off += 1
+    return -1
+
+
+@njit(cache=True, nogil=True)
+def aic_picks(lo, n, ok, log_l, log_r, out):  # pragma: no cover (numba)
+    """``out[r] = lo[r] + argmin_k AIC(k)`` from the logarithms of :func:`aic_arguments`.
+
+    ``AIC(k) = k·log_l + (N − k − 1)·log_r`` (two products and a sum, as NumPy's
+    expression); the first minimum, as ``np.argmin``; a hit whose curve holds a NaN (which
+    ``np.argmin`` would pick) or no finite value keeps ``out[r]``.
+    """
+    off = 0
+    for r in range(lo.shape[0]):
+        if not ok[r]:
+            continue
+        m = n[r]
+        best = np.inf
+        arg = -1
+        for k in range(2, m - 2):
+            a = np.float64(k)
+            b = m - a - 1.0
+            v = a * log_l[off] + b * log_r[off]
+            off += 1
+            if v != v:  # np.argmin stops at the first NaN: no pick
+                best = np.inf
+                arg = -1
+                off += m - 3 - k
+                break
+            if v < best:
+                best = v
+                arg = k
+        if arg >= 0:
+            out[r] = lo[r] + arg

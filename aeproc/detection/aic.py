@@ -46,9 +46,10 @@ from typing import Any
 
 import numpy as np
 
+from aeproc.core._pages import release
 from aeproc.core.errors import AeprocError
 from aeproc.detection.blocks import read_block
-from aeproc.detection.hits import HitWindows
+from aeproc.detection.hits import HitWindows, compilable
 
 __all__ = ["AIC_FLOOR_REL", "aic_curve", "aic_onsets", "aic_pick", "aic_windows"]
 
@@ -243,16 +244,69 @@ def aic_onsets(
     if use.size == 0:
         return out
     width = 1 << np.ceil(np.log2(n[use])).astype(_I64)
-    for size in np.unique(width).tolist():
-        members = use[width == size]
-        per = max(1, int(batch_samples) // size)
-        for j in range(0, members.size, per):
-            rows = members[j : j + per]
-            buf = np.zeros((rows.size, size))
-            for r, h in enumerate(rows.tolist()):
-                buf[r, : n[h]] = read_block(x, int(lo[h]), int(hi[h]) + 1, name=name)
-            aic = _curves(buf, n[rows], fr)
-            k = np.argmin(aic, axis=1)
-            defined = np.isfinite(aic[np.arange(rows.size), k])
-            out[rows[defined]] = lo[rows[defined]] + k[defined]
+    if compilable(x):
+        src, at = x, lo[use]
+    else:  # any other source: each window read once, end to end, in float64
+        src = np.concatenate([read_block(x, int(lo[h]), int(hi[h]) + 1, name=name)
+                              for h in use.tolist()]).astype(np.float64, copy=False)
+        at = np.r_[0, np.cumsum(n[use])[:-1]].astype(_I64)
+    _compiled_onsets(src, at, n[use], width, lo[use], fr, out, use,
+                     batch_samples=int(batch_samples), source=x, name=name)
     return out
+
+
+_KERNELS: Any = None
+
+
+def _kernels() -> Any:
+    """The compiled AIC passes (:mod:`aeproc.detection._tail_kernels`, loaded on first use)."""
+    global _KERNELS
+    if _KERNELS is None:
+        from aeproc.detection import _tail_kernels
+
+        _KERNELS = (_tail_kernels.aic_arguments, _tail_kernels.aic_picks)
+    return _KERNELS
+
+
+def _compiled_onsets(src: np.ndarray, at: np.ndarray, n: np.ndarray, width: np.ndarray,
+                     lo: np.ndarray, floor_rel: float, out: np.ndarray, use: np.ndarray, *,
+                     batch_samples: int, source: Any, name: str) -> None:
+    """``out[use]``: the picks of :func:`_curves` for windows ``src[at:at + n]``, bit for bit.
+
+    Two compiled passes per batch of hits (at most ``batch_samples`` window samples): the
+    floored variances of every defined ``k``, packed (no padded 2-D arrays), then the
+    criterion and its first minimum; between them ``np.log`` on the packed values (NumPy's
+    logarithm, as :func:`_curves`: a compiled ``log`` may round otherwise). Samples are read
+    from ``src`` as stored (float32 widened per sample) and checked finite.
+    """
+    arguments, picks = _kernels()
+    at, n, width, lo = (np.ascontiguousarray(v, dtype=_I64) for v in (at, n, width, lo))
+    row = np.empty(int(width.max()))
+    c1, c2 = np.empty(row.size + 1), np.empty(row.size + 1)
+    k0 = 0
+    while k0 < n.size:
+        k1 = k0 + max(1, int(np.searchsorted(np.cumsum(n[k0:]), batch_samples, side="right")))
+        size = int((n[k0:k1] - 4).sum())
+        vl, vr = np.empty(size), np.empty(size)
+        ok = np.zeros(k1 - k0, dtype=np.uint8)
+        release(source)  # a memory map: the earlier batches' pages are not kept
+        bad = arguments(src, at[k0:k1], n[k0:k1], width[k0:k1], floor_rel, row, c1, c2, vl,
+                        vr, ok)
+        if bad >= 0:
+            _raise_non_finite(source, src, int(bad), at, lo, name=name)
+        used = int((n[k0:k1] - 4)[ok.astype(bool)].sum())
+        res = out[use[k0:k1]]
+        picks(lo[k0:k1], n[k0:k1], ok, np.log(vl[:used]), np.log(vr[:used]), res)
+        out[use[k0:k1]] = res
+        k0 = k1
+    release(source)
+
+
+def _raise_non_finite(source: Any, src: np.ndarray, bad: int, at: np.ndarray, lo: np.ndarray,
+                      *, name: str) -> None:
+    """Raise :func:`read_block`'s error for the non-finite sample ``src[bad]``."""
+    if src is not source:  # the windows were read end to end: back to the record's index
+        h = int(np.searchsorted(at, bad, side="right")) - 1
+        bad = int(lo[h]) + bad - int(at[h])
+    read_block(source, bad, bad + 1, name=name)
+    raise AeprocError(f"{name} holds a non-finite sample at index {bad}")  # pragma: no cover

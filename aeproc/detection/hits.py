@@ -240,41 +240,25 @@ class _HitGrouper:
         return trig, end
 
     def feed(self, c: np.ndarray, seen: int) -> None:
-        """Add sorted crossings ``c`` (after all earlier ones); samples < ``seen`` are known."""
-        n = len(c)
-        # chain breaks: positions j (≥ 1) where c[j] - c[j-1] > n_hdt
-        breaks = np.flatnonzero(np.diff(c) > self.n_hdt) + 1
-        i = 0
-        while True:
-            if self.open is None:
-                i = int(np.searchsorted(c, self.dead_until, side="left")) if i < n else n
-                i = max(i, 0)
-                if i >= n:
-                    self._flush()
-                    return
-                s = int(c[i])
-                self.open = (s, s)
-                i += 1
-            s, e = self.open
-            if i < n and c[i] - e <= self.n_hdt:
-                # the chain continues from e through c[i:]: up to the next break
-                b = int(np.searchsorted(breaks, i + 1, side="left"))
-                j = int(breaks[b]) if b < len(breaks) else n
-                if self.n_max is not None:
-                    j = min(j, int(np.searchsorted(c, s + self.n_max, side="left")))
-                if j > i:
-                    e = int(c[j - 1])
-                    self.open = (s, e)
-                    i = j
-            # the hit is over once its close sample has been seen or a non-member follows
-            close = e + self.n_hdt + 1
-            if self.n_max is not None:
-                close = min(close, s + self.n_max)
-            if i < n or close <= seen:
-                self._close(s, e)
-                continue
-            self._flush()
-            return
+        """Add sorted crossings ``c`` (after all earlier ones); samples < ``seen`` are known.
+
+        Compiled (:func:`aeproc.detection._feature_kernels.group_crossings`): a hit opens at
+        the first crossing at or after the lockout, grows while the next crossing is at most
+        HDT after its last one (and before the maximum duration), and closes once a
+        non-member follows or its close sample has been seen.
+        """
+        c = np.ascontiguousarray(c, dtype=_I64)
+        state = np.array([self.dead_until, self.open is not None,
+                          *(self.open if self.open is not None else (0, 0))], dtype=_I64)
+        out_s, out_e = np.empty(len(c) + 1, dtype=_I64), np.empty(len(c) + 1, dtype=_I64)
+        m = _kernels().group_crossings(c, int(seen), self.n_hdt, self.n_hlt,
+                                       -1 if self.n_max is None else self.n_max, state,
+                                       out_s, out_e)
+        self._flush()  # hits closed before (finish's): they come first
+        if m:
+            self._blocks.append((out_s[:m].copy(), out_e[:m].copy()))
+        self.dead_until = int(state[0])
+        self.open = (int(state[2]), int(state[3])) if state[1] else None
 
     def finish(self) -> None:
         """Close an open hit at the end of the record (or segment)."""
@@ -458,10 +442,39 @@ def find_peaks(
     x: Any, trigger: np.ndarray, end: np.ndarray, *, n_pdt: int | None = None
 ) -> np.ndarray:
     """Peak sample of each hit ``x[trigger:end + 1]`` (PDT in samples or ``None``)."""
+    trigger = np.ascontiguousarray(trigger, dtype=_I64)
+    end = np.ascontiguousarray(end, dtype=_I64)
     peak = np.empty(len(trigger), dtype=_I64)
-    for k, (s, e) in enumerate(zip(trigger.tolist(), end.tolist(), strict=True)):
-        peak[k] = s + peak_index(np.abs(np.asarray(x[s : e + 1], dtype=np.float64)), n_pdt)
-        if k % 64 == 63:  # a memory map keeps no more than ~64 hits' pages resident (a
-            release(x)    # touch maps a whole page-cache folio, up to ~0.4 MB)
+    if not compilable(x) or (len(trigger) and ((end < trigger).any() or trigger.min() < 0
+                                              or end.max() >= len(x))):
+        # any other source (or windows the kernel cannot take): hit by hit
+        for k, (s, e) in enumerate(zip(trigger.tolist(), end.tolist(), strict=True)):
+            peak[k] = s + peak_index(np.abs(np.asarray(x[s : e + 1], dtype=np.float64)), n_pdt)
+        return peak
+    kernel = _kernels().peaks
+    pdt = -1 if n_pdt is None else int(n_pdt)
+    for k in range(0, len(trigger), 64):  # a memory map keeps no more than ~64 hits' pages
+        kernel(x, trigger[k:k + 64], end[k:k + 64], pdt, peak[k:k + 64])  # resident (a
+        release(x)  # touch maps a whole page-cache folio, up to ~0.4 MB)
     release(x)
     return peak
+
+
+def compilable(x: Any) -> bool:
+    """True if the compiled passes can read ``x`` directly: an unmasked NumPy array (or
+    memory map) of native-endian real numbers; other sources are read into arrays first."""
+    return (isinstance(x, np.ndarray) and not isinstance(x, np.ma.MaskedArray)
+            and x.dtype.isnative and x.dtype.kind in "fiu")
+
+
+_KERNELS: Any = None
+
+
+def _kernels() -> Any:
+    """The compiled hit finding (:mod:`aeproc.detection._feature_kernels`, on first use)."""
+    global _KERNELS
+    if _KERNELS is None:
+        from aeproc.detection import _feature_kernels
+
+        _KERNELS = _feature_kernels
+    return _KERNELS

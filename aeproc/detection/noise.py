@@ -102,8 +102,22 @@ def noise_sigma(x: Any) -> float:
     return MAD_TO_SIGMA * float(np.median(np.abs(x - np.median(x))))
 
 
+#: ``0.5·F(2)``, ``F`` the standard normal CDF: ``0.5 * float(scipy.special.ndtr(2.0))``, the
+#: same double (tested), so the default estimate imports no ``scipy.special``.
+_HALF_NORMAL_CDF_2 = 0.4886249340259104
+#: ``_chi_quantile(p, n)`` for the default block length, as scipy computes it (the same
+#: doubles, tested against ``scipy.special.gammaincinv``); other ``(p, n)`` are computed.
+_CHI_QUANTILES: dict[tuple[float, int], float] = {
+    (0.1, NOISE_BLOCK_SAMPLES): 0.9710039406128408,
+    (_HALF_NORMAL_CDF_2, NOISE_BLOCK_SAMPLES): 0.998555863779871,
+}
+
+
 def _chi_quantile(p: float, n: int) -> float:
     """``sqrt(χ²_p(n − 1)/n)``: the ``p`` quantile of a pure-noise block's sigma / σ."""
+    known = _CHI_QUANTILES.get((p, n))
+    if known is not None:
+        return known
     # scipy.stats.chi2.ppf(p, k) is 2·gammaincinv(k/2, p); scipy.special avoids importing
     # scipy.stats (seconds of start-up for every command)
     from scipy.special import gammaincinv
@@ -113,13 +127,11 @@ def _chi_quantile(p: float, n: int) -> float:
 
 def _sigma_from_blocks(s: np.ndarray, n: int) -> float:
     """The two-step estimate of the module docstring from block deviations ``s``."""
-    from scipy.special import ndtr  # scipy.stats.norm.cdf without importing scipy.stats
-
     s0 = float(np.quantile(s, 0.1)) / _chi_quantile(0.1, n)
     keep = s[s <= s0 * (1.0 + 2.0 / math.sqrt(2.0 * n))]
     if len(keep) == 0:
         return s0
-    return float(np.median(keep)) / _chi_quantile(0.5 * float(ndtr(2.0)), n)
+    return float(np.median(keep)) / _chi_quantile(_HALF_NORMAL_CDF_2, n)
 
 
 def _block_sigmas(x: Any, lo: int, hi: int, *, block: int, max_blocks: int,
@@ -131,15 +143,18 @@ def _block_sigmas(x: Any, lo: int, hi: int, *, block: int, max_blocks: int,
         return y.reshape(m, block).std(axis=1)
     starts = lo + np.linspace(0, (m - 1) * block, max_blocks).astype(np.int64)
     if isinstance(x, np.ndarray):
-        idx = starts[:, None] + np.arange(block)
-        # a memory map: a sparse read maps whole page-cache folios (~0.4 MB a touch), so
-        # read few blocks at a time and release their pages (same samples, same order)
-        step = 32 if releasable(x) else len(idx)
-        parts = []
-        for g in range(0, len(idx), step):
-            parts.append(np.asarray(x[idx[g:g + step]], dtype=np.float64))
-            release(x)
-        y = parts[0] if len(parts) == 1 else np.concatenate(parts)
+        # each block is a contiguous slice copied (and widened) into its row: no index
+        # array of max_blocks × block int64s and no gather (same samples, same order).
+        # A memory map: a sparse read maps whole page-cache folios (~0.4 MB a touch), so
+        # its pages are released every 32 blocks
+        y = np.empty((len(starts), block))
+        step = 32 if releasable(x) else len(starts)
+        xv = x.view(np.ndarray)  # a plain view: slices of a memmap object cost ~10 µs each
+        for r, a in enumerate(starts.tolist()):
+            y[r] = xv[a:a + block]
+            if r % step == step - 1:
+                release(x)
+        release(x)
         if not np.isfinite(y).all():
             read_block(x, lo, hi, name=name)  # raises, naming the first bad sample
         return y.std(axis=1)
