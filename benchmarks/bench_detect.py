@@ -17,8 +17,12 @@ Tables:
    constant-threshold detector (:func:`aeproc.detection.hits.threshold_hits` + features).
    Then the command rows (``aeproc detect`` against ObsPy's ``recursive_sta_lta`` alone),
    the whole threshold detection with all features in a warm process against the same
-   function in the same process (issue 18: goal ≥ 4×), and the start-up of ``aeproc detect``
-   on a small file with the first call of each compiled kernel.
+   function in the same process (issue 18: goal ≥ 4×; wall and CPU time), the floor of any
+   detector command on that record (interpreter, numpy, h5py, the samples mapped and one
+   pass, against ObsPy's function and both ``aeproc detect`` commands, fresh processes, wall
+   and CPU time; issue 18, item 3) with the CPU time of each import the command needs, and
+   the start-up of ``aeproc detect`` on a small file with the first call of each compiled
+   kernel.
 2. Fidelity knobs of the STA/LTA (error vs time on a 2·10⁷-sample excerpt): method,
    block warm-up ``warmup_lta``, and the record dtype (float32 vs float64), against
    ObsPy's whole-record function on the float64 samples.
@@ -234,13 +238,14 @@ def _worker_obspy_cf(h5: str) -> dict:
     with f:
         x = ds[:]
     nsta, nlta = round(CLI_STA_S * FS), round(CLI_LTA_S * FS)
-    best = float("inf")
+    best = best_cpu = float("inf")
     for _ in range(3):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         cf = recursive_sta_lta(x, nsta, nlta)  # its float64 copy of the float32 samples included
         best = min(best, time.perf_counter() - t0)
+        best_cpu = min(best_cpu, time.process_time() - c0)
         del cf
-    return {"n": len(x), "s": best}
+    return {"n": len(x), "s": best, "cpu_s": best_cpu}
 
 
 def _worker_warm_detect(h5: str) -> dict:
@@ -281,18 +286,20 @@ def _worker_warm_detect(h5: str) -> dict:
     parts()
     obspy()
     best = {"detect": np.inf, "parts": np.inf, "obspy": np.inf}
+    cpu = dict(best)
     ratios = []
     for _ in range(3):  # interleaved rounds: each sees the same load
         round_t = {}
         for k, fn in (("detect", ours), ("parts", parts), ("obspy", obspy)):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             fn()
             round_t[k] = time.perf_counter() - t0
             best[k] = min(best[k], round_t[k])
+            cpu[k] = min(cpu[k], time.process_time() - c0)
         ratios.append(round_t["obspy"] / round_t["detect"])
     return {"n": len(x), "hits": n_hits, "first_s": t_first, "detect_s": best["detect"],
             "parts_s": best["parts"], "obspy_s": best["obspy"], "ratios": ratios,
-            "rss_mb": _rss_mb()}
+            "cpu_s": cpu, "rss_mb": _rss_mb()}
 
 
 #: A fresh process running `aeproc detect` on a small file, the first call of every compiled
@@ -379,6 +386,93 @@ def _cli_rows(h5: Path, folder: Path) -> dict:
     return res
 
 
+#: The floor of any detector command on the CLI record, in a fresh process (issue 18, item 3):
+#: interpreter start-up, numpy and h5py, the float32 samples mapped from the page cache and
+#: one pass over them (their maximum) — nothing a detector could skip.
+_FLOOR_CODE = """
+import sys
+import numpy as np, h5py
+with h5py.File(sys.argv[1], "r") as f:
+    ds = f["waveforms/00000"]
+    off, n, dt = ds.id.get_offset(), ds.shape[0], ds.dtype
+x = np.memmap(sys.argv[1], dtype=dt, mode="r", offset=off, shape=(n,))
+print(float(x.max()))
+"""
+#: ObsPy's function as a command: the same, with ``obspy.signal.trigger`` imported and
+#: ``recursive_sta_lta`` on the samples (its float64 copy included).
+_OBSPY_CODE = _FLOOR_CODE.replace(
+    "print(float(x.max()))",
+    "from obspy.signal.trigger import recursive_sta_lta\n"
+    f"print(float(recursive_sta_lta(np.asarray(x), {round(CLI_STA_S * FS)}, "
+    f"{round(CLI_LTA_S * FS)}).max()))")
+#: The imports every aeproc detect command needs, each timed (CPU), then the first
+#: dispatch of a cached numba kernel (numba's one-off set-up).
+_IMPORTS_CODE = """
+import json, time
+T = time.process_time
+out, t0 = {}, T()
+for name in ("numpy", "h5py", "obspy", "pandas", "numba", "scipy.fft"):
+    __import__(name)
+    t = T(); out[name] = t - t0; t0 = t
+from aeproc.detection._feature_kernels import peaks
+import numpy as np
+peaks(np.zeros(4, np.float32), np.zeros(1, np.int64), np.ones(1, np.int64), -1,
+      np.zeros(1, np.int64))
+out["first numba dispatch (cached kernel)"] = T() - t0
+print(json.dumps(out))
+"""
+
+
+def _time_cpu(argv: list[str], repeat: int = 5) -> tuple[float, float]:
+    """Best wall and best CPU (user + system, children) time of ``argv`` in fresh processes."""
+    best_wall, best_cpu = float("inf"), float("inf")
+    for _ in range(repeat):
+        c0 = os.times()
+        t0 = time.perf_counter()
+        out = subprocess.run(argv, capture_output=True, text=True, check=False)
+        wall = time.perf_counter() - t0
+        c1 = os.times()
+        if out.returncode != 0:
+            raise RuntimeError(f"{argv[:3]} failed:\n{out.stderr[-3000:]}")
+        best_wall = min(best_wall, wall)
+        best_cpu = min(best_cpu, (c1.children_user - c0.children_user)
+                       + (c1.children_system - c0.children_system))
+    return best_wall, best_cpu
+
+
+def _floor_rows(h5: Path, folder: Path, repeat: int = 5) -> dict:
+    """Issue 18, item 3: the lower bound of a detector command against ObsPy's function.
+
+    Fresh processes, interleaved (each round runs every command once), best of ``repeat``
+    wall and CPU times; the record is read once before, so it is in the page cache.
+    """
+    aeproc = str(Path(sys.executable).with_name("aeproc"))
+    py = sys.executable
+    cmds = {
+        "python -c pass": [py, "-c", "pass"],
+        "python -c 'import numpy'": [py, "-c", "import numpy"],
+        "floor: numpy + h5py + map the samples + one pass": [py, "-c", _FLOOR_CODE, str(h5)],
+        "ObsPy command: floor + recursive_sta_lta": [py, "-c", _OBSPY_CODE, str(h5)],
+        "aeproc detect (STA/LTA, all features)": [
+            aeproc, "detect", str(h5), "-o", str(folder / "floor_cat.h5"), *CLI_ARGS],
+        "aeproc detect (threshold, defaults)": [
+            aeproc, "detect", str(h5), "-o", str(folder / "floor_cat2.h5")],
+    }
+    _time_cpu(cmds["floor: numpy + h5py + map the samples + one pass"], repeat=1)  # cache it
+    best = {k: [float("inf"), float("inf")] for k in cmds}
+    for _ in range(repeat):
+        for k, argv in cmds.items():
+            w, c = _time_cpu(argv, repeat=1)
+            best[k] = [min(best[k][0], w), min(best[k][1], c)]
+    imports = [json.loads(subprocess.run([py, "-c", _IMPORTS_CODE], capture_output=True,
+                                         text=True, check=True).stdout.strip().splitlines()[-1])
+               for _ in range(repeat)]
+    imp = {k: min(r[k] for r in imports) for k in imports[0]}
+    cf = _run_worker("obspy_cf", h5)
+    return {"rows": best, "imports": imp, "cf_s": cf["s"], "cf_cpu_s": cf["cpu_s"],
+            "n": cf["n"]}
+
+
 WORKERS = {"obspy_cf": _worker_obspy_cf, "baseline": _worker_baseline, "aeproc": _worker_aeproc,
            "threshold": _worker_threshold, "fidelity": _worker_fidelity,
            "warm_detect": _worker_warm_detect}  # fmt: skip
@@ -397,6 +491,34 @@ def _run_worker(kind: str, path: Path | str) -> dict:
 
 
 # ------------------------------------------------------------------ report
+
+
+def _floor_lines(floor: dict) -> list[str]:
+    """The markdown of :func:`_floor_rows`."""
+    cf, cf_cpu, n = floor["cf_s"], floor["cf_cpu_s"], floor["n"]
+    lines = [
+        "### The floor of a detector command (issue 18, item 3)",
+        "",
+        f"The CLI record ({n:.3g} float32 samples, in the page cache), each command in a fresh "
+        "process, interleaved rounds, best of 5 wall and CPU (user + system) times. "
+        f"ObsPy's `recursive_sta_lta` alone on the samples in memory: {cf:.3f} s wall, "
+        f"{cf_cpu:.3f} s CPU. The last columns are those times over the command's (a ratio "
+        "≥ 1 is the STA/LTA goal, ≥ 4 the threshold goal).",
+        "",
+        "| command | wall (s) | CPU (s) | ObsPy function / command (wall) | (CPU) |",
+        "|---|---:|---:|---:|---:|",
+    ]
+    for k, (w, c) in floor["rows"].items():
+        lines.append(f"| {k} | {w:.3f} | {c:.3f} | {cf / w:.2f} | {cf_cpu / max(c, 1e-3):.2f} |")
+    lines += [
+        "",
+        "CPU time of each import the `aeproc detect` process needs (in this order, each "
+        "after the previous ones): " + ", ".join(f"{k} {v:.3f} s"
+                                                  for k, v in floor["imports"].items())
+        + f"; together {sum(floor['imports'].values()):.2f} s.",
+        "",
+    ]
+    return lines
 
 
 def main(quick: bool = False) -> str:
@@ -422,6 +544,7 @@ def main(quick: bool = False) -> str:
             raise RuntimeError(gen.stderr[-3000:])
         cli = _cli_rows(folder / "cli.h5", folder)
         warm = _run_worker("warm_detect", folder / "cli.h5")
+        floor = _floor_rows(folder / "cli.h5", folder)
         start = _startup_rows(folder)
 
     same_onsets = base["onsets"] == ours["onsets"]
@@ -502,6 +625,12 @@ def main(quick: bool = False) -> str:
         f"rounds: {', '.join(f'{r:.2f}' for r in warm['ratios'])} |",
         f"| first `detect` of the process (kernels loaded) | {warm['first_s']:.3f} | |",
         "",
+        f"CPU time (user + system, best of 3; steadier than wall time on a shared machine): "
+        f"`detect` {warm['cpu_s']['detect']:.3f} s, `threshold_hits` + `hit_features` "
+        f"{warm['cpu_s']['parts']:.3f} s, ObsPy {warm['cpu_s']['obspy']:.3f} s (ratio "
+        f"{warm['cpu_s']['obspy'] / warm['cpu_s']['detect']:.2f}).",
+        "",
+        *_floor_lines(floor),
         "### Start-up: `aeproc detect` on a 2·10⁵-sample file (numba caches warm)",
         "",
         f"Fresh process, median of 3: whole command {start['total']:.2f} s, `import numba` "
