@@ -94,7 +94,7 @@ def finite_array(name: str, a: Any, *, ndim: int | None = None, dtype: Any = flo
     if not np.all(np.isfinite(arr)):
         bad = int(np.flatnonzero(~np.isfinite(arr.ravel()))[0])
         raise ValueError(
-            f"{name} holds a non-finite value at flat index {bad}: {arr.ravel()[bad]!r}"
+            f"{name} holds a non-finite value at flat index {bad}: {arr.ravel()[bad].item()!r}"
         )
     return arr
 
