@@ -252,7 +252,7 @@ def frf(
     method = choice("method", method, ("modal", "direct"))
     f = finite_array("freqs_Hz", freqs_Hz)
     if np.any(f < 0):
-        raise ValueError(f"freqs_Hz must be ≥ 0, got {f.min()!r}")
+        raise ValueError(f"freqs_Hz must be ≥ 0, got {float(f.min())!r}")
     w = 2.0 * np.pi * f.ravel()
     if method == "direct" and (n_modes is not None or residual):
         raise ValueError("n_modes and residual apply to method='modal' only")
@@ -291,8 +291,12 @@ def _frf_vector(structure, w, force, o, *, method, n_modes, residual) -> np.ndar
     om, c, phi = m.omega_rad_s[:keep], m.damping_per_s[:keep], m.shapes[:, :keep]
     q = phi.T @ force  # modal forces φ_rᵀ f
     rows = phi if o is None else phi[o:o + 1]
-    _check_finite_at(om, c, q * np.max(np.abs(rows), axis=0), w)
-    live = _mt.live_modes(q)
+    # a mode counts where it is driven *and* seen (as in the one-DOF path, whose gain is
+    # φ_o φ_i): a driven mode with a round-off amplitude at the output would give 0 · ∞ = NaN
+    # at its undamped resonance, which the check below lets through
+    gain = q * np.max(np.abs(rows), axis=0)
+    _check_finite_at(om, c, gain, w)
+    live = _mt.live_modes(gain)
     G = rows[:, live] * q[live]  # (n_out, n_live)
     H = np.empty((w.size, rows.shape[0]), dtype=complex)
     step = max(1, 2**22 // max(live.size, 1))  # frequencies per block: ≤ 64 MiB of 1/d

@@ -172,7 +172,7 @@ class Structure:
             raise ValueError(f"contacts must index particles 0..{n - 1}, got "
                              f"{self.contacts.min()}..{self.contacts.max()}")
         if np.any(self.masses_kg <= 0):
-            raise ValueError(f"masses_kg must be > 0, got {self.masses_kg.min()!r}")
+            raise ValueError(f"masses_kg must be > 0, got {float(self.masses_kg.min())!r}")
         if np.any(self.k_n_N_per_m < 0) or np.any(self.k_t_N_per_m < 0):
             raise ValueError("contact stiffnesses must be ≥ 0")
         if not np.allclose(np.linalg.norm(self.normals, axis=1), 1.0, rtol=1e-12, atol=0):

@@ -1,0 +1,507 @@
+"""Gaps found by mutation testing of ``models.grain.response`` (docs/mutation.md).
+
+References: linearity of the response in the input force and in the modes (a vector input
+is the sum of its components; the lost modes' own response is the full modal response
+minus the one truncated to the kept modes), explicit modal sums written here from the
+structure's modes, and the exact text of every message.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import warnings
+
+import numpy as np
+import pytest
+
+from models.grain.contact import GLASS, collision
+from models.grain.excitation import HalfSinePulse
+from models.grain.response import (
+    FFTOptions,
+    ResonanceAliasWarning,
+    force_response_spectrum,
+    frf,
+    half_sine_response,
+    half_sine_response_spectrum,
+    impulse_response,
+    respond,
+    ringdown_samples,
+)
+from models.grain.structures import force_chain
+
+ZIG = force_chain(8, contact_force_N=0.1, geometry="zigzag")
+IN, OUT = (3, "x"), (5, "z")
+COL = collision(radius_m=1e-3, material=GLASS, speed_m_s=0.05)
+PULSE = HalfSinePulse(COL.duration_s, impulse_Ns=COL.impulse_Ns)
+Q3 = "displacement, velocity, acceleration"
+
+
+def _raises(msg, fn, *args, **kw):
+    """``fn`` raises ValueError whose message *starts with* ``msg`` (taken literally)."""
+    with pytest.raises(ValueError, match="^" + re.escape(msg)):
+        fn(*args, **kw)
+
+
+def test_every_bad_argument_is_named():
+    x = np.ones(8)
+    kw = dict(input_dof=IN, output_dof=OUT)
+    _raises("force_N must be 1-D, got shape (2, 2)", respond, ZIG, np.ones((2, 2)), fs=1e6, **kw)
+    _raises("force_N holds a non-finite value at flat index 1", respond, ZIG, [0.0, np.nan],
+            fs=1e6, **kw)
+    _raises("fs must be finite and > 0, got 0", respond, ZIG, x, fs=0.0, **kw)
+    _raises(f"Unknown quantity 'jerk', must be one of: {Q3}", respond, ZIG, x, fs=1e6,
+            quantity="jerk", **kw)
+    _raises("Unknown method 'exact', must be one of: modal, fft", respond, ZIG, x, fs=1e6,
+            method="exact", **kw)
+    _raises("fft must be of type FFTOptions, got 'pad'", respond, ZIG, x, fs=1e6, fft="pad",
+            **kw)
+    hs = dict(pulse=PULSE, fs=1e6, n_samples=10, **kw)
+    _raises("pulse must be of type HalfSinePulse, got 1.0", half_sine_response, ZIG,
+            **{**hs, "pulse": 1.0})
+    _raises("fs must be finite and > 0, got -1", half_sine_response, ZIG, **{**hs, "fs": -1.0})
+    _raises("n_samples must be an integer ≥ 1, got 0", half_sine_response, ZIG,
+            **{**hs, "n_samples": 0})
+    _raises(f"Unknown quantity 'force', must be one of: {Q3}", half_sine_response, ZIG,
+            **hs, quantity="force")
+    _raises("Unknown method 'direct', must be one of: modal, fft", half_sine_response, ZIG,
+            **hs, method="direct")
+    _raises("fft must be of type FFTOptions, got None", half_sine_response, ZIG, **hs, fft=None)
+    ir = dict(fs=1e6, n_samples=10, **kw)
+    _raises("fs must be finite and > 0, got 0", impulse_response, ZIG, **{**ir, "fs": 0.0})
+    _raises("n_samples must be an integer ≥ 1, got 2.5", impulse_response, ZIG,
+            **{**ir, "n_samples": 2.5})
+    _raises(f"Unknown quantity 'strain', must be one of: {Q3}", impulse_response, ZIG, **ir,
+            quantity="strain")
+    _raises("pulse must be of type HalfSinePulse, got 'x'", half_sine_response_spectrum, ZIG,
+            [1e3], pulse="x", **kw)
+    _raises("force_N must be 1-D, got shape ()", force_response_spectrum, ZIG, 1.0, fs=1e6, **kw)
+    _raises("fs must be finite and > 0, got 0", force_response_spectrum, ZIG, x, fs=0, **kw)
+    _raises("nfft must be an integer ≥ 1, got 0", force_response_spectrum, ZIG, x, fs=1e6,
+            nfft=0, **kw)
+    _raises("Unknown kind 'compliance', must be one of: receptance, mobility, accelerance",
+            frf, ZIG, [1e3], kind="compliance", **kw)
+    _raises("Unknown method 'fft', must be one of: modal, direct", frf, ZIG, [1e3],
+            method="fft", **kw)
+    _raises("freqs_Hz must be ≥ 0, got -1.0", frf, ZIG, [1.0, -1.0], **kw)
+    _raises("freqs_Hz holds a non-finite value at flat index 0", frf, ZIG, [np.inf], **kw)
+    _raises("n_modes and residual apply to method='modal' only", frf, ZIG, [1e3],
+            method="direct", n_modes=3, **kw)
+    _raises("n_modes and residual apply to method='modal' only", frf, ZIG, [1e3],
+            method="direct", residual=True, **kw)
+    _raises("n_modes must be ≤ 18 (the number of DOFs), got 19", frf, ZIG, [1e3], n_modes=19,
+            **kw)
+    _raises("n_modes must be ≤ 18 (the number of DOFs), got 19", frf, ZIG, [1e3], n_modes=19,
+            input_dof=(3, [1.0, 0, 0]), output_dof=None)
+    _raises("n_modes must be an integer ≥ 1, got 0", frf, ZIG, [1e3], n_modes=0, **kw)
+    _raises("n_modes must be an integer ≥ 1, got 0", frf, ZIG, [1e3], n_modes=0,
+            input_dof=(3, [1.0, 0, 0]), output_dof=None)
+    _raises("DOF index must lie in 0..17, got 18", frf, ZIG, [1e3], input_dof=0, output_dof=18)
+    _raises("DOF index must lie in 0..17, got -1", frf, ZIG, [1e3], input_dof=-1, output_dof=0)
+    _raises("fs must be finite and > 0, got 0", ringdown_samples, ZIG, fs=0.0)
+
+
+def test_fft_options_are_validated_and_stored_as_given_types():
+    o = FFTOptions(wraparound="raise", ringdown_tol=1e-6, max_samples=1e3)
+    assert o.wraparound == "raise"
+    assert o.ringdown_tol == 1e-6
+    assert o.max_samples == 1000
+    assert type(FFTOptions(ringdown_tol=1).ringdown_tol) is float
+    assert type(o.max_samples) is int
+    assert FFTOptions().max_samples == 2**24
+    assert FFTOptions().ringdown_tol == 1e-8
+    assert FFTOptions().wraparound == "pad"
+    _raises("Unknown wraparound 'wrap', must be one of: pad, raise", FFTOptions, "wrap")
+    _raises("ringdown_tol must be finite and > 0, got 0", FFTOptions, ringdown_tol=0.0)
+    _raises("max_samples must be an integer ≥ 1, got 1.5", FFTOptions, max_samples=1.5)
+
+
+def test_vector_input_with_residual_at_one_output_is_the_sum_of_its_components():
+    f = np.array([0.0, 5e3, 2e4])
+    for o in (0, 7, 17):
+        H = frf(ZIG, f, input_dof=(3, [0.0, 0.6, 0.8]), output_dof=o, n_modes=5,
+                residual=True)
+        ref = sum(w * frf(ZIG, f, input_dof=(3, a), output_dof=o, n_modes=5, residual=True)
+                  for w, a in ((0.6, "y"), (0.8, "z")))
+        assert H.shape == (3,)
+        # 1e-12 of the peak: the same modal sums and static solve, in another order
+        assert np.max(np.abs(H - ref)) <= 1e-12 * np.max(np.abs(ref))
+
+
+def test_truncated_frf_is_the_explicit_sum_of_the_kept_modes():
+    m = ZIG.modes()
+    i, o = ZIG.dof(*IN), ZIG.dof(*OUT)
+    f = np.array([0.0, 1e4, 3e4])
+    w = 2 * np.pi * f
+    for k in (1, 4):
+        ref = sum(m.shapes[o, r] * m.shapes[i, r]
+                  / (m.omega_rad_s[r] ** 2 - w**2 + 1j * w * m.damping_per_s[r])
+                  for r in range(k))
+        H = frf(ZIG, f, input_dof=IN, output_dof=OUT, n_modes=k)
+        Hv = frf(ZIG, f, input_dof=(IN[0], [1.0, 0.0, 0.0]), output_dof=OUT, n_modes=k)
+        # 1e-12: the same sum, round-off only
+        np.testing.assert_allclose(H, ref, rtol=1e-12)
+        np.testing.assert_allclose(Hv, ref, rtol=1e-12)
+
+
+def test_respond_keeps_n_modes_in_both_methods():
+    from models.grain.structures import ModalDamping
+
+    s = ZIG.with_damping(ModalDamping(0.2))  # rings down fast: a short FFT padding
+    fs = 2e6
+    t = np.arange(400) / fs
+    T = 40 / fs  # a smooth, well-sampled pulse: the FFT and the exact recursion agree
+    x = np.where(t < T, np.sin(np.pi * t / T) ** 2, 0.0)
+    full = respond(s, x, fs=fs, input_dof=IN, output_dof=OUT)
+    for k in (1, 3):
+        modal = respond(s, x, fs=fs, input_dof=IN, output_dof=OUT, n_modes=k)
+        fft = respond(s, x, fs=fs, input_dof=IN, output_dof=OUT, n_modes=k, method="fft")
+        gap = np.max(np.abs(modal - full))
+        assert gap > 0.05 * np.max(np.abs(full))  # truncation really changes the output
+        # 1e-3 of the peak: the FFT reads the force as band-limited, the recursion as
+        # piecewise linear; for this 40-sample pulse they differ by ~1e-5 (measured)
+        assert np.max(np.abs(fft - modal)) <= 1e-3 * np.max(np.abs(modal))
+
+
+@pytest.mark.parametrize("quantity", ["displacement", "velocity"])
+def test_respond_fft_states_the_lost_modes_share_exactly(quantity):
+    fs = 1.2e5
+    om = ZIG.modes().omega_rad_s
+    kept = int(np.count_nonzero(om / (2 * np.pi) <= fs / 2))
+    assert 0 < kept < om.size
+    x = np.zeros(300)
+    x[:3] = [0.0, 1.0, 0.0]  # a triangle pulse, exact for the piecewise-linear recursion
+    kw = dict(fs=fs, input_dof=IN, output_dof=OUT, quantity=quantity)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ResonanceAliasWarning)
+        full = respond(ZIG, x, **kw)
+    low = respond(ZIG, x, **kw, n_modes=kept)  # no mode above fs/2: no warning
+    with pytest.warns(ResonanceAliasWarning, match="drops their ringing") as rec:
+        y = respond(ZIG, x, **kw, method="fft")
+    stated = float(str(rec[0].message).split("peaks at ")[1].split(" %")[0]) / 100
+    # the lost modes' own exact response is full − low (linearity in the modes); 2e-3: the
+    # message rounds to 3 significant digits
+    share = np.max(np.abs(full - low)) / np.max(np.abs(y))
+    assert stated == pytest.approx(share, rel=2e-3)
+
+
+def test_ringdown_samples_closed_form_and_contributing_modes_only():
+    import math
+
+    from models.grain.structures import ModalDamping
+
+    s = force_chain(5, contact_force_N=0.1, damping=ModalDamping(0.02))  # straight, 3 free
+    kn, kt, m = s.k_n_N_per_m[0], s.k_t_N_per_m[0], s.masses_kg[0]
+    sin1 = math.sin(math.pi / 8)  # lowest mode of a fixed–fixed chain of 3 masses
+    w_axial, w_trans = 2 * math.sqrt(kn / m) * sin1, 2 * math.sqrt(kt / m) * sin1
+    fs, tol = 1e6, 1e-6
+
+    def need(w):  # t = ln(1/tol) / (c/2), c = 2 ζ ω
+        return math.ceil(math.log(1 / tol) / (0.02 * w) * fs)
+
+    # all modes: the slowest is the lowest transverse one (k_t < k_n)
+    assert ringdown_samples(s, fs=fs, tol=tol) == need(w_trans)
+    # z to z on a straight chain: only the axial modes contribute
+    zz = dict(input_dof=(2, "z"), output_dof=(1, "z"))
+    assert ringdown_samples(s, fs=fs, tol=tol, **zz) == need(w_axial)
+    assert need(w_axial) < need(w_trans)
+    # one DOF alone selects nothing: all modes
+    assert ringdown_samples(s, fs=fs, tol=tol, input_dof=(2, "z")) == need(w_trans)
+    assert ringdown_samples(s, fs=fs, tol=tol, output_dof=(2, "z")) == need(w_trans)
+    # default tol 1e-8
+    assert ringdown_samples(s, fs=fs) == math.ceil(math.log(1e8) / (0.02 * w_trans) * fs)
+    _raises("a zero (rigid or mechanism) mode never rings down (its displacement drifts), so "
+            "the FFT would wrap around — use method='modal'", ringdown_samples,
+            force_chain(5, contact_force_N=0.1, tangential="none"), fs=fs)
+    _raises("an undamped mode never rings down; the FFT method needs damping in every "
+            "contributing mode — use method='modal'", ringdown_samples,
+            s.with_damping(ModalDamping(0.0)), fs=fs)
+
+
+def test_fft_share_of_a_zero_output_is_infinite():
+    # no force, modes above fs/2: the FFT output is 0, the lost modes' share is inf
+    with pytest.warns(ResonanceAliasWarning, match=r"peaks at inf % of this output's peak"):
+        y = respond(ZIG, np.zeros(64), fs=1.2e5, input_dof=IN, output_dof=OUT, method="fft")
+    np.testing.assert_array_equal(y, 0.0)
+
+
+def test_residual_needs_a_non_singular_stiffness():
+    loose = force_chain(5, contact_force_N=0.1, tangential="none")
+    msg = ("residual=True needs a non-singular K, but the structure has zero modes (k_t = 0 "
+           "or an unfixed particle)")
+    _raises(msg, frf, loose, [1e3], input_dof=(2, "z"), output_dof=(2, "z"), n_modes=8,
+            residual=True)
+    _raises(msg, frf, loose, [1e3], input_dof=(2, [0, 0, 1.0]), output_dof=None, n_modes=8,
+            residual=True)
+
+
+def test_fft_lengths_pad_to_the_contributing_ringdown():
+    from scipy.fft import next_fast_len
+
+    from models.grain.response import _FFT_BYTES_PER_SAMPLE, _fft_lengths
+    from models.grain.structures import ModalDamping
+
+    s = force_chain(5, contact_force_N=0.1, damping=ModalDamping(0.05))
+    fs, zz = 1e6, ((2, "z"), (1, "z"))  # z to z: the axial modes only
+    opts = FFTOptions(ringdown_tol=1e-4)
+    need = 300 + ringdown_samples(s, fs=fs, tol=1e-4, input_dof=zz[0], output_dof=zz[1])
+    assert need != 300 + ringdown_samples(s, fs=fs, tol=1e-4)  # the DOFs matter here
+    assert need != 300 + ringdown_samples(s, fs=fs, input_dof=zz[0], output_dof=zz[1])
+    assert _fft_lengths(s, 300, fs, opts, *zz) == next_fast_len(need, real=True)
+    # "raise": the message gives the length needed, in samples and seconds
+    exact = FFTOptions(ringdown_tol=1e-4, wraparound="raise")
+    _raises(f"the record of 300 samples is shorter than the response's ring-down: the FFT "
+            f"would wrap around; give at least {need} samples ({need / fs:.4g} s) or use "
+            "FFTOptions(wraparound='pad')", _fft_lengths, s, 300, fs, exact, *zz)
+    # padding above max_samples: the length, duration and memory it would take
+    padded = next_fast_len(need, real=True)
+    lim = FFTOptions(ringdown_tol=1e-4, max_samples=padded - 1)
+    gib = padded * _FFT_BYTES_PER_SAMPLE / 2**30
+    _raises(f"FFTOptions(wraparound='pad') would pad the record of 300 samples to {padded} "
+            f"samples ({padded / fs:.4g} s, ~{gib:.3g} GiB) for the slowest mode to ring "
+            f"down, above max_samples={padded - 1}; use method='modal' (exact, no padding), "
+            "raise FFTOptions(max_samples=...) or ringdown_tol, or add damping",
+            _fft_lengths, s, 300, fs, lim, *zz)
+
+
+@pytest.mark.xfail(strict=True, reason="bug: need = n + ring-down > n always, so "
+                   "wraparound='raise' raises for every record, even one of the length its "
+                   "message asks for (found by mutation testing, not fixed)")
+def test_fft_raise_accepts_the_record_length_it_asks_for():
+    from models.grain.structures import ModalDamping
+
+    s = force_chain(5, contact_force_N=0.1, damping=ModalDamping(0.05))
+    kw = dict(fs=1e6, input_dof=(2, "z"), output_dof=(1, "z"), method="fft",
+              fft=FFTOptions(wraparound="raise"))
+    x = np.zeros(50)
+    x[1] = 1.0
+    with pytest.raises(ValueError, match="give at least") as err:
+        respond(s, x, **kw)
+    asked = int(str(err.value).split("give at least ")[1].split()[0])
+    y = respond(s, np.concatenate([x, np.zeros(asked - 50)]), **kw)
+    assert y.size == asked
+
+
+def test_fft_response_on_an_odd_padded_length():
+    from scipy.fft import next_fast_len
+
+    from models.grain.structures import ModalDamping
+
+    s = ZIG.with_damping(ModalDamping(0.2))
+    fs = 2e6
+    rd = ringdown_samples(s, fs=fs, input_dof=IN, output_dof=OUT)
+    # a record length whose padded FFT length (a 2-3-5 number) is odd
+    n = next(k for k in range(200, 5000) if next_fast_len(k + rd, real=True) % 2)
+    t = np.arange(n) / fs
+    T = 40 / fs  # smooth and well sampled: the FFT and the exact recursion agree
+    x = np.where(t < T, np.sin(np.pi * t / T) ** 2, 0.0)
+    exact = respond(s, x, fs=fs, input_dof=IN, output_dof=OUT)
+    fft = respond(s, x, fs=fs, input_dof=IN, output_dof=OUT, method="fft")
+    # 1e-3 of the peak: band-limited vs piecewise-linear reading of the force (as above)
+    assert np.max(np.abs(fft - exact)) <= 1e-3 * np.max(np.abs(exact))
+
+
+@pytest.mark.parametrize(("sign", "effect"), [(1.0, "more than doubles its force"),
+                                              (-1.0, "opens")])
+def test_preload_warning_names_the_most_loaded_contact_and_its_effect(sign, effect):
+    # straight chain of 5 (ends fixed), force along z on particle 3: the right spring (k_n)
+    # and the three left ones in series (k_n/3) share it, u = 3F/(4k_n): contact 3 (3–4)
+    # changes by ∓3F/4 (compressed for +z), contacts 0–2 by ±F/4
+    from models.grain.contact import ContactPreloadWarning
+
+    s = force_chain(5, contact_force_N=1e-3)
+    F = 8e-3 * sign
+    pulse = HalfSinePulse(1e-5, peak_force_N=abs(F))
+    # a pulse has no sign, so the −z load (a negative peak) goes to the warning itself
+    msg = (f"the pulse's peak force {abs(F):.4g} N changes the normal force of contact 3 "
+           f"(particles 3–4) by {0.75 * abs(F):.4g} N (quasi-static), {0.75 * abs(F) / 1e-3:.3g}"
+           f"× its static preload 0.001 N: the contact {effect} and the linearised contact "
+           "model no longer holds; lower the pulse or raise the preload (contact_force_N or "
+           "confining_stress_Pa)")
+    if sign > 0:
+        with pytest.warns(ContactPreloadWarning) as rec:
+            half_sine_response(s, pulse=pulse, fs=2e6, n_samples=20, input_dof=(3, "z"),
+                               output_dof=(3, "z"))
+        assert str(rec[0].message) == msg
+    else:
+        from models.grain.response import _warn_preload
+
+        with pytest.warns(ContactPreloadWarning) as rec:
+            _warn_preload(s, (3, "z"), F)
+        assert str(rec[0].message) == msg.replace(f"{abs(F):.4g} N changes", f"{F:.4g} N changes")
+
+
+def test_fft_of_an_empty_force_is_empty():
+    with pytest.warns(ResonanceAliasWarning, match=r"peaks at inf %"):
+        y = respond(ZIG, np.zeros(0), fs=1.2e5, input_dof=IN, output_dof=OUT, method="fft")
+    assert y.shape == (0,)
+
+
+def test_force_response_spectrum_is_the_frf_times_the_force_spectrum():
+    fs = 1e6
+    x = np.zeros(40)
+    x[3], x[7] = 1.0, -0.5  # F(f) = (e^{-2πif·3/fs} − 0.5 e^{-2πif·7/fs}) / fs
+    for nfft in (None, 64):
+        N = 40 if nfft is None else nfft
+        f, Y = force_response_spectrum(ZIG, x, fs=fs, input_dof=IN, output_dof=OUT, nfft=nfft,
+                                       kind="mobility", n_modes=5)
+        ref_f = np.arange(N // 2 + 1) * fs / N
+        # 1e-12: the same grid and a few exponentials
+        np.testing.assert_allclose(f, ref_f, rtol=1e-12)
+        F = (np.exp(-2j * np.pi * ref_f * 3 / fs) - 0.5 * np.exp(-2j * np.pi * ref_f * 7 / fs)) / fs
+        H = frf(ZIG, ref_f, input_dof=IN, output_dof=OUT, kind="mobility", n_modes=5)
+        np.testing.assert_allclose(Y, H * F, rtol=1e-10, atol=1e-12 * np.max(np.abs(H * F)))
+
+
+def test_a_mode_the_output_does_not_see_may_be_undamped_at_its_resonance():
+    # undamped straight chain, force along x and z on particle 2, output z of particle 1:
+    # the transverse modes are driven (φᵀf ≠ 0) but have no z motion, so their resonance is
+    # no singularity of this FRF; it is the axial modes' sum, H = Σ_axial φ_o φ_z / (ω_r² − ω²)
+    from models.grain.structures import ModalDamping
+
+    s = force_chain(5, contact_force_N=0.1, damping=ModalDamping(0.0))
+    m = s.modes()
+    o, zi, xi = s.dof(1, "z"), s.dof(2, "z"), s.dof(2, "x")
+    axial = np.abs(m.shapes[o]) > 1e-8
+    trans = (~axial) & (np.abs(m.shapes[xi]) > 1e-8)
+    assert trans.any()
+    f = m.frequencies_Hz[trans][:1]
+    w2 = (2 * np.pi * f[0]) ** 2
+    ref = np.sum(m.shapes[o, axial] * m.shapes[zi, axial] / (m.omega_rad_s[axial] ** 2 - w2))
+    H = frf(s, f, input_dof=(2, [1.0, 0.0, 1.0]), output_dof=(1, "z"))
+    # 1e-9: the transverse terms are 0 · 1/(ω_r² − ω²) ~ 1e-16 · 1/(round-off) in the sum
+    np.testing.assert_allclose(H, [ref], rtol=1e-9)
+    # while the resonance of an undamped mode the output does see is refused
+    fa = m.frequencies_Hz[axial][:1]
+    with pytest.raises(ValueError, match=r"^the response is infinite: mode \d+ \("):
+        frf(s, fa, input_dof=(2, [1.0, 0.0, 1.0]), output_dof=(1, "z"))
+
+
+def test_static_contact_force_change_with_zero_modes_and_soft_springs():
+    from models.grain.response import static_contact_force_change
+    from models.grain.structures import Structure
+
+    # k_t = 0: transverse zero modes carry no force; axial: springs in series (3F/4, F/4)
+    s = force_chain(5, contact_force_N=0.1, tangential="none")
+    dF = static_contact_force_change(s, input_dof=(3, "z"), force_N=2.0)
+    # 1e-9: modal sum vs closed form (the zero modes' shapes are round-off in z)
+    np.testing.assert_allclose(dF, [0.5, 0.5, 0.5, -1.5], rtol=1e-9)
+    # springs so soft that ω² < 1 (rad/s)²: one free particle of 1 kg on k_n = 0.5 N/m
+    soft = Structure([[0, 0, 0], [0, 0, 1.0]], [0.5, 0.5], [1.0, 1.0], [[0, 1]], [[0, 0, 1.0]],
+                     [True, False], [1.0], [0.5], [0.2])
+    assert np.all(soft.modes().omega_rad_s ** 2 < 1)
+    # a force F along the contact: u = F / k_n, Δf = k_n u = F (1e-12: round-off)
+    np.testing.assert_allclose(static_contact_force_change(soft, input_dof=(1, "z"),
+                                                           force_N=3.0), [3.0], rtol=1e-12)
+
+
+def test_preload_warning_points_at_the_caller():
+    # stacklevel=3: the warning is reported at the line that called half_sine_response.
+    # Under mutmut a trampoline frame sits between, so there this is checked by hand.
+    import models.grain.response as resp
+    from models.grain.contact import ContactPreloadWarning
+
+    if "mutants" in resp.__file__:
+        pytest.skip("mutmut's trampoline shifts the stack by one frame")
+    s = force_chain(5, contact_force_N=1e-3)
+    with pytest.warns(ContactPreloadWarning) as rec:
+        half_sine_response(s, pulse=HalfSinePulse(1e-5, peak_force_N=8e-3), fs=2e6,
+                           n_samples=20, input_dof=(3, "z"), output_dof=(3, "z"))
+    assert rec[0].filename == __file__
+
+
+def test_alias_warnings_full_text():
+    fs = 1.2e5
+    m = ZIG.modes()
+    i, o = ZIG.dof(*IN), ZIG.dof(*OUT)
+    g = m.shapes[o] * m.shapes[i]
+    fr = m.frequencies_Hz
+    lost = [r for r in range(len(m)) if fr[r] > fs / 2 and abs(g[r]) > 1e-14 * abs(g).max()]
+    assert len(lost) >= 2
+    names = ", ".join(f"mode {r} ({fr[r]:.4g} Hz)" for r in lost)
+    fix = f"raise fs above {2 * fr[lost].max():.4g} Hz to resolve them"
+    head = f"fs/2 = {fs / 2:.4g} Hz is below the resonance of {names}: "
+    x = np.zeros(100)
+    x[1] = 1.0
+    kw = dict(fs=fs, input_dof=IN, output_dof=OUT)
+    with pytest.warns(ResonanceAliasWarning) as rec:
+        respond(ZIG, x, **kw)
+    assert str(rec[0].message) == head + (
+        "the samples are exact, but these modes ring faster than the record can show and "
+        "appear aliased (at |f − k·fs|); " + fix)
+    with pytest.warns(ResonanceAliasWarning) as rec:
+        respond(ZIG, x, **kw, method="fft")
+    msg = str(rec[0].message)
+    share = msg.split("peaks at ")[1].split(" %")[0]
+    assert msg == head + (
+        f"method='fft' evaluates the response only up to fs/2 and drops their ringing: their "
+        f"own response peaks at {share} % of this output's peak (the FFT output's error is of "
+        "that order); use method='modal' (exact samples, those modes aliased) or " + fix)
+
+
+def test_alias_warning_points_at_the_caller():
+    import models.grain.response as resp
+
+    if "mutants" in resp.__file__:
+        pytest.skip("mutmut's trampoline shifts the stack by one frame")
+    with pytest.warns(ResonanceAliasWarning) as rec:
+        impulse_response(ZIG, fs=1.2e5, n_samples=10, input_dof=IN, output_dof=OUT)
+    assert rec[0].filename == __file__
+
+
+def test_impulse_response_of_one_mode_is_the_damped_sine():
+    m = ZIG.modes()
+    i, o = ZIG.dof(*IN), ZIG.dof(*OUT)
+    g, w, c = m.shapes[o, 0] * m.shapes[i, 0], m.omega_rad_s[0], m.damping_per_s[0]
+    wd = math.sqrt(w**2 - (c / 2) ** 2)
+    fs, n = 1e6, 200
+    t = np.arange(n) / fs
+    ref = g * np.exp(-c * t / 2) * np.sin(wd * t) / wd  # h(t) of q̈ + c q̇ + ω² q = δ
+    y = impulse_response(ZIG, fs=fs, n_samples=n, input_dof=IN, output_dof=OUT, n_modes=1)
+    # 1e-10 of the peak: exact recursion vs closed form, round-off only
+    assert np.max(np.abs(y - ref)) <= 1e-10 * np.max(np.abs(ref))
+
+
+def test_half_sine_response_keeps_n_modes_in_both_methods():
+    from models.grain.structures import ModalDamping
+
+    s = ZIG.with_damping(ModalDamping(0.2))
+    pulse = HalfSinePulse(20e-6, peak_force_N=1e-3)  # 40 samples at 2 MHz: well sampled
+    kw = dict(pulse=pulse, fs=2e6, n_samples=400, input_dof=IN, output_dof=OUT)
+    full = half_sine_response(s, **kw)
+    for k in (1, 3):
+        modal = half_sine_response(s, **kw, n_modes=k)
+        fft = half_sine_response(s, **kw, n_modes=k, method="fft")
+        assert np.max(np.abs(modal - full)) > 0.05 * np.max(np.abs(full))
+        # 1e-3 of the peak: the FFT's error is the pulse spectrum beyond fs/2 (measured ~1e-5)
+        assert np.max(np.abs(fft - modal)) <= 1e-3 * np.max(np.abs(modal))
+
+
+def test_half_sine_fft_states_the_lost_modes_share_exactly():
+    fs = 1.2e5
+    om = ZIG.modes().omega_rad_s
+    kept = int(np.count_nonzero(om / (2 * np.pi) <= fs / 2))
+    kw = dict(pulse=PULSE, fs=fs, n_samples=300, input_dof=IN, output_dof=OUT)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ResonanceAliasWarning)
+        full = half_sine_response(ZIG, **kw)
+    low = half_sine_response(ZIG, **kw, n_modes=kept)
+    with pytest.warns(ResonanceAliasWarning, match="drops their ringing") as rec:
+        y = half_sine_response(ZIG, **kw, method="fft")
+    stated = float(str(rec[0].message).split("peaks at ")[1].split(" %")[0]) / 100
+    # linearity in the modes, as for respond; 2e-3: 3 significant digits in the message
+    assert stated == pytest.approx(np.max(np.abs(full - low)) / np.max(np.abs(y)), rel=2e-3)
+
+
+def test_half_sine_response_spectrum_is_the_frf_times_the_pulse_spectrum():
+    from models.grain.excitation import half_sine_spectrum
+
+    f = np.array([0.0, 1e4, 4e4])
+    pulse = HalfSinePulse(20e-6, peak_force_N=2.0)
+    for kind, n_modes in (("mobility", 3), ("accelerance", None)):
+        Y = half_sine_response_spectrum(ZIG, f, pulse=pulse, input_dof=IN, output_dof=OUT,
+                                        kind=kind, n_modes=n_modes)
+        ref = frf(ZIG, f, input_dof=IN, output_dof=OUT, kind=kind, n_modes=n_modes) * \
+            half_sine_spectrum(f, duration_s=20e-6, peak_force_N=2.0)
+        # 1e-13: the same product
+        np.testing.assert_allclose(Y, ref, rtol=1e-13, atol=1e-13 * np.max(np.abs(ref)))
