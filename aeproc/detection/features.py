@@ -322,10 +322,11 @@ def hit_features(
     (100, 100)
     """
     fs = check_fs(fs)
-    feat = (Features() if features is None else features).with_options(**options)
-    if not isinstance(feat, Features):
+    base = Features() if features is None else features
+    if not isinstance(base, Features):  # before with_options: a str has none
         raise AeprocError(f"features must be an aeproc.settings.Features, got "
                           f"{type(features).__name__}")
+    feat = base.with_options(**options)
     bands = trace_bands(feat, fs, name=name)
     conv = spectrum_convention(feat)
     n_x = len(x)
