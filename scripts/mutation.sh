@@ -58,7 +58,7 @@ rm -rf "$WORK"
 mkdir -p "$WORK"
 # the sources, tests and the files tests read (pyproject for the pytest options, docs, sample)
 tar -C "$ROOT" --exclude='__pycache__' --exclude='*.nbi' --exclude='*.nbc' \
-    -cf - aeproc models tests pyproject.toml docs sample_waveforms README.md | tar -C "$WORK" -xf -
+    -cf - aeproc models tests benchmarks pyproject.toml docs sample_waveforms README.md | tar -C "$WORK" -xf -
 {
     echo "[mutmut]"
     echo "source_paths ="
@@ -71,6 +71,9 @@ tar -C "$ROOT" --exclude='__pycache__' --exclude='*.nbi' --exclude='*.nbc' \
     echo "timeout_multiplier = ${MUTATION_TIMEOUT_MULTIPLIER:-2}"
     echo "timeout_constant = ${MUTATION_TIMEOUT_CONSTANT_S:-2}"
     echo "use_git_change_detection = False"
+    # tests that load a benchmark's reference code (test_tails: bench_dense) need it in mutants/
+    echo "also_copy ="
+    echo "    benchmarks/"
 } > "$WORK/setup.cfg"
 echo "== mutmut on $MODULE, tests: ${TESTS[*]}"
 echo "== work copy: $WORK"
