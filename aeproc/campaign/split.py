@@ -117,22 +117,12 @@ def _samples(name: str, seconds: float | None, fs: float) -> int:
     return int(seconds_to_samples(name, seconds, fs, none=0) or 0)
 
 
-def _tail_windows(fs: float) -> tuple[int, int]:
-    """``(n_W, n_tail)`` of :mod:`aeproc.detection.tails` at ``fs``.
-
-    A copy of ``tails._setup``'s rule until tails.py offers it publicly
-    (``tails.tail_windows(fs)``); tests/aeproc/campaign/test_split.py checks the two agree.
-    """
-    from aeproc.detection.tails import ENVELOPE_WINDOW_S, TAIL_MAX_S
-
-    n_w = max(8, round(ENVELOPE_WINDOW_S * fs))
-    return n_w, max(n_w, round(TAIL_MAX_S * fs))
-
-
 def quiet_gap_samples(settings: Detection, *, fs: float) -> int:
     """The quiet gap ``G`` (samples) of the module docstring, for ``settings`` at ``fs``."""
+    from aeproc.detection.tails import tail_windows
+
     h = settings.hits
-    n_w, n_tail = _tail_windows(fs)
+    n_w, n_tail = tail_windows(fs)
     n_aic = _samples("aic_pretrigger_s", settings.picking.aic_pretrigger_s, fs)
     reach = n_tail + 2 * n_w + n_aic + 2
     if settings.method != "threshold":  # STA/LTA hits: no HDT/HLT grouping
@@ -144,8 +134,9 @@ def quiet_gap_samples(settings: Detection, *, fs: float) -> int:
 def split_margin_samples(settings: Detection, *, fs: float) -> int:
     """Samples read on each side of a block's cut points (what a hit reads around itself)."""
     from aeproc.detection.features import spectrum_convention
+    from aeproc.detection.tails import tail_windows
 
-    n_w, _ = _tail_windows(fs)
+    n_w, _ = tail_windows(fs)
     conv = spectrum_convention(settings.features)
     nfft = int(conv.nfft or 0) if conv.fixed_length else 0
     reach = (_samples("pretrigger_s", settings.hits.pretrigger_s, fs)

@@ -60,7 +60,7 @@ from aeproc.detection.blocks import read_block, source_length
 from aeproc.detection.hits import HitWindows, find_peaks
 
 __all__ = ["ENVELOPE_WINDOW_S", "TAIL_COLUMNS", "TAIL_MAX_S", "TailResult", "tail_energies",
-           "tone_noise_excess"]
+           "tail_windows", "tone_noise_excess"]
 
 #: Moving window of the local mean square (s): one period of 31 kHz.
 ENVELOPE_WINDOW_S = 32e-6
@@ -360,6 +360,31 @@ def _take(hits: _Hits, n: int) -> _Hits:
     return out
 
 
+def tail_windows(fs: float) -> tuple[int, int]:
+    """The reach of the tail analysis around each hit, in samples at ``fs``.
+
+    Parameters
+    ----------
+    fs : float
+        Sampling rate (Hz).
+
+    Returns
+    -------
+    n_W : int
+        The envelope window: :data:`ENVELOPE_WINDOW_S`, at least 8 samples.
+    n_tail : int
+        The longest tail searched after a hit's last crossing: :data:`TAIL_MAX_S`, at
+        least ``n_W``.
+
+    Examples
+    --------
+    >>> tail_windows(1e6)
+    (32, 10000)
+    """
+    w = max(8, round(ENVELOPE_WINDOW_S * fs))
+    return w, max(w, round(TAIL_MAX_S * fs))
+
+
 def _setup(x: Any, windows: HitWindows, *, fs: float, sigma: Any, onset: np.ndarray,
            name: str, prev_end: int = -1
            ) -> tuple[np.ndarray, int, int, int, tuple[np.ndarray, ...], np.ndarray]:
@@ -369,8 +394,7 @@ def _setup(x: Any, windows: HitWindows, *, fs: float, sigma: Any, onset: np.ndar
     sig = np.broadcast_to(np.asarray(sigma, dtype=np.float64), (n_hits,))
     if n_hits and not (np.isfinite(sig).all() and (sig >= 0).all()):
         raise AeprocError(f"{name}: noise sigma must be finite and ≥ 0, got {sig!r}")
-    w = max(8, round(ENVELOPE_WINDOW_S * fs))
-    n_tail = max(w, round(TAIL_MAX_S * fs))
+    w, n_tail = tail_windows(fs)
     n = source_length(x, name=name)
     trig, peak, end = (windows.trigger.copy(), windows.peak.copy(), windows.end.copy())
     before = np.r_[np.int64(prev_end), end[:-1]]

@@ -19,7 +19,6 @@ from hypothesis import strategies as st
 from obspy import Stream, Trace, UTCDateTime
 
 from aeproc.campaign.split import (
-    _tail_windows,
     detect_split,
     find_cut,
     plan_split,
@@ -196,21 +195,6 @@ def test_bad_options_one_line(kw, match):
     with pytest.raises(AeprocError, match=match) as err:
         detect_split(tr, **kw)
     assert "\n" not in str(err.value)
-
-
-def test_the_tails_reach_copy_agrees_with_tails():
-    # split.py copies tails._setup's window rule (until tails.py offers it): the copy must
-    # give the windows tail_energies uses, at several rates (exact integers)
-    import inspect
-
-    from aeproc.detection import tails
-
-    src = inspect.getsource(tails._setup)
-    assert "w = max(8, round(ENVELOPE_WINDOW_S * fs))" in src
-    assert "n_tail = max(w, round(TAIL_MAX_S * fs))" in src
-    for fs in (1e5, 1e6, 2.5e6, 10e6):
-        w = max(8, round(tails.ENVELOPE_WINDOW_S * fs))
-        assert _tail_windows(fs) == (w, max(w, round(tails.TAIL_MAX_S * fs)))
 
 
 def test_refuses_gaps_and_several_traces():
