@@ -3,13 +3,16 @@
 :class:`CatalogWriter` takes the catalog's rows in consecutive parts (DataFrames with the
 same columns and dtypes) and writes them as they come: CSV lines appended (the SHA-256 of
 the bytes computed on the way, the sidecar written at the end), Parquet row groups
-(``pyarrow.parquet.ParquetWriter``), HDF5 resizable datasets. Everything goes to the
-temporary file of :func:`aeproc.core._util.atomic_path`, renamed into place only when the
-last part is in and the row count matches the one declared at the start (or, with
-``n_rows=None``, the count is taken when the last part is in: a Parquet file, whose schema
-holds the count, is then written from a spool of its row groups at the end): a run killed
-or failing half-way leaves the old file (or none), never a partial catalog. The file then
-loads (:func:`aeproc.detection.catalog.load`) to the same frame the whole-frame ``save`` of
+(``pyarrow.parquet.ParquetWriter``), HDF5 datasets (the parts are held until they make a
+chunk's worth of rows, :data:`_H5_CHUNK_ROWS`: a smaller catalog is written at the close as
+:func:`~aeproc.detection.catalog.save` writes it, datasets the size of the catalog, a larger
+one to resizable datasets of such chunks). Everything goes to the temporary file of
+:func:`aeproc.core._util.atomic_path`, renamed into place only when the last part is in and
+the row count matches the one declared at the start (or, with ``n_rows=None``, the count is
+taken when the last part is in: a Parquet file, whose schema holds the count, is then written
+from a spool of its row groups at the end): a run killed or failing half-way leaves the old
+file (or none), never a partial catalog. The file then loads
+(:func:`aeproc.detection.catalog.load`) to the same frame the whole-frame ``save`` of
 the concatenated parts gives: rows, order, columns, dtypes and attrs.
 """
 
@@ -29,7 +32,8 @@ from aeproc.core.errors import AeprocError
 
 __all__ = ["CatalogWriter"]
 
-#: Rows per HDF5 chunk of the resizable catalog datasets.
+#: Rows per HDF5 chunk of the resizable catalog datasets; a catalog of fewer rows is
+#: written whole at the close (the parts held until then, at most this many rows).
 _H5_CHUNK_ROWS = 1 << 16
 
 
@@ -75,6 +79,8 @@ class CatalogWriter:
         self._fh: Any = None
         self._sha: Any = None
         self._spool: Path | None = None  # Parquet row groups before the count is known
+        self._held: list[pd.DataFrame] | None = []  # HDF5 parts before the datasets exist
+        self._header = False  # CSV: the header line written
 
     def __enter__(self) -> CatalogWriter:
         self._tmp = self._stack.enter_context(atomic_path(self.path))
@@ -82,11 +88,10 @@ class CatalogWriter:
 
     def write(self, part: pd.DataFrame) -> None:
         """Append the rows of ``part`` (same columns and dtypes as the first part)."""
-        from aeproc.detection.catalog import _meta
+        from aeproc.detection.catalog import _bare, _meta
 
-        df = part.copy(deep=False)
-        df.attrs = self.attrs
-        meta = _meta(df)  # checks the columns' contents, as save() does
+        df = _bare(part)  # pandas copies attrs on every column access: none here
+        meta = _meta(df, self.attrs)  # checks the columns' contents, as save() does
         if self.meta is None:
             self.meta = {**meta, "n_rows": self.n_rows}
             self._open(df)
@@ -96,7 +101,6 @@ class CatalogWriter:
         if self.n_rows is not None and self.written + len(df) > self.n_rows:
             raise AeprocError(f"catalog {str(self.path)!r}: more rows than the {self.n_rows} "
                               "declared")
-        df.attrs = {}  # pandas copies attrs on every column access: none past the checks
         {"csv": self._csv, "parquet": self._parquet, "hdf5": self._hdf5}[self.kind](df)
         self.written += len(df)
 
@@ -132,7 +136,7 @@ class CatalogWriter:
 
             pa, pq = _pyarrow()
             table = pa.Table.from_pandas(df, preserve_index=False)
-            self._schema = _parquet_schema(table, self.meta)
+            self._schema = _parquet_schema(table, self.meta, self.attrs)
             target = self._tmp
             if self.n_rows is None:  # the schema holds the count: row groups spooled first
                 target = self._spool = _spool_path(self.path)
@@ -143,27 +147,16 @@ class CatalogWriter:
     def _open_hdf5(self, df: pd.DataFrame) -> None:
         import h5py
 
-        from aeproc.detection.catalog import _copy_other_groups, describe
+        from aeproc.detection.catalog import _copy_other_groups
 
         self._fh = h5py.File(self._tmp, "w")
         _copy_other_groups(self.path, self._fh)
-        g = self._fh.create_group("catalog")
-        for c in df.columns:
-            col = df[c]
-            if col.dtype.kind in "biuf":
-                dt: Any = col.to_numpy().dtype
-            else:
-                dt = h5py.string_dtype("utf-8")
-            chunks = (_H5_CHUNK_ROWS,) if self.n_rows is None or self.n_rows else None
-            ds = g.create_dataset(str(c), shape=(0,), maxshape=(None,), dtype=dt,
-                                  chunks=chunks)
-            unit, desc = describe(str(c))
-            ds.attrs["unit"] = unit
-            ds.attrs["description"] = desc
-        self._group = g
+        self._group = self._fh.create_group("catalog")  # datasets: with the held parts
 
     def _csv(self, df: pd.DataFrame) -> None:
-        text = df.to_csv(index=False, lineterminator="\n", header=self.written == 0)
+        # the header with the first part, even one without rows (then not again)
+        text = df.to_csv(index=False, lineterminator="\n", header=not self._header)
+        self._header = True
         data = text.encode("utf-8")
         self._sha.update(data)
         self._fh.write(text)
@@ -177,14 +170,39 @@ class CatalogWriter:
             self._fh.write_table(table.cast(self._schema))
 
     def _hdf5(self, df: pd.DataFrame) -> None:
-        n0, n1 = self.written, self.written + len(df)
+        if self._held is None:
+            self._append(df, self.written)
+            return
+        self._held.append(df)
+        if sum(len(p) for p in self._held) >= _H5_CHUNK_ROWS:
+            self._resizable(self._held)
+            self._held = None
+
+    def _resizable(self, parts: list[pd.DataFrame]) -> None:
+        """The catalog's resizable datasets, with the rows of the held ``parts``."""
+        from aeproc.detection.catalog import _h5_describe, _h5_dtype
+
+        first = parts[0]
+        for c in first.columns:
+            ds = self._group.create_dataset(str(c), shape=(0,), maxshape=(None,),
+                                            dtype=_h5_dtype(first[c]),
+                                            chunks=(_H5_CHUNK_ROWS,))
+            _h5_describe(ds, str(c))
+        n0 = 0
+        for p in parts:
+            self._append(p, n0)
+            n0 += len(p)
+
+    def _append(self, df: pd.DataFrame, n0: int) -> None:
+        """Write the rows of ``df`` as the catalog's rows from ``n0`` on."""
+        from aeproc.detection.catalog import _h5_values
+
+        n1 = n0 + len(df)
         for c in df.columns:
             ds = self._group[str(c)]
             ds.resize((n1,))
-            col = df[c]
             if len(df):
-                ds[n0:n1] = (col.to_numpy() if col.dtype.kind in "biuf"
-                             else col.to_numpy(dtype=object))
+                ds[n0:n1] = _h5_values(df[c])
 
     def _close(self) -> None:
         assert self.meta is not None
@@ -200,11 +218,12 @@ class CatalogWriter:
             if self._spool is not None:
                 self._unspool()
         else:
-            g = self._group
-            for k in ("columns", "dtypes", "attrs"):
-                g.attrs[k] = json.dumps(self.meta[k], ensure_ascii=False)
-            g.attrs["aeproc_version"] = self.meta["aeproc_version"]
-            g.attrs["n_rows"] = self.meta["n_rows"]
+            from aeproc.detection.catalog import _h5_columns, _h5_meta
+
+            if self._held is not None:  # fewer rows than a chunk: the datasets save() writes
+                _h5_columns(self._group, self._held)
+                self._held = None
+            _h5_meta(self._group, self.meta)
             self._fh.close()
         self._fh = None
 
@@ -226,6 +245,7 @@ class CatalogWriter:
         self._spool = None
 
     def _abort(self) -> None:
+        self._held = None
         if self._fh is not None:
             with contextlib.suppress(Exception):
                 self._fh.close()

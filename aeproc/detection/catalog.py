@@ -197,10 +197,28 @@ def _jsonable(o: Any) -> Any:
     raise TypeError(f"df.attrs value {o!r} of type {type(o).__name__} is not JSON-serialisable")
 
 
-def _meta(df: pd.DataFrame) -> dict[str, Any]:
+def _bare(df: pd.DataFrame) -> pd.DataFrame:
+    """``df``'s columns without its ``attrs`` (the data not copied, nor the attrs).
+
+    pandas deep-copies a frame's ``attrs`` into every column taken from it and every
+    result of an operation on it: a catalog is checked and written from this frame,
+    its attrs passed on their own.
+    """
+    out = pd.DataFrame(df, copy=False)
+    out.attrs = {}
+    return out
+
+
+def _meta(df: pd.DataFrame, attrs: dict[str, Any]) -> dict[str, Any]:
+    """The metadata a catalog file records, the columns' contents checked.
+
+    ``df`` is best a frame without attrs (:func:`_bare`; its own attrs are not used):
+    ``attrs`` are the catalog's.
+    """
     dup = df.columns[df.columns.duplicated()].tolist()
     if dup:
         raise AeprocError(f"catalog has duplicate columns: {dup}")
+    dtypes = {}
     for c in df.columns:
         col = df[c]
         if isinstance(col.dtype, pd.StringDtype):
@@ -209,11 +227,12 @@ def _meta(df: pd.DataFrame) -> dict[str, Any]:
             bad = col.dtype.kind not in "biuf" and any(not isinstance(v, str) for v in col)
         if bad:
             raise AeprocError(f"catalog column {c!r} must hold numbers, booleans or strings only")
+        dtypes[str(c)] = str(col.dtype)
     return {
         "n_rows": len(df),
         "columns": [str(c) for c in df.columns],
-        "dtypes": {str(c): str(df[c].dtype) for c in df.columns},
-        "attrs": json.loads(json.dumps(df.attrs, default=_jsonable)),
+        "dtypes": dtypes,
+        "attrs": json.loads(json.dumps(attrs, default=_jsonable)),
         "aeproc_version": __version__,
     }
 
@@ -255,8 +274,12 @@ def save(df: pd.DataFrame, path: str | os.PathLike[str], *, format: str | None =
     """
     path = Path(path)
     kind = _kind(path, format)
-    meta = _meta(df)
-    {"hdf5": _save_hdf5, "csv": _save_csv, "parquet": _save_parquet}[kind](df, path, meta)
+    body = _bare(df)  # no attrs: pandas would copy them on every column access
+    meta = _meta(body, df.attrs)
+    if kind == "parquet":
+        _save_parquet(body, path, meta, df.attrs)
+    else:
+        {"hdf5": _save_hdf5, "csv": _save_csv}[kind](body, path, meta)
     return path
 
 
@@ -301,22 +324,38 @@ def _pyarrow() -> Any:
     return pa, pq
 
 
-def _save_parquet(df: pd.DataFrame, path: Path, meta: dict[str, Any]) -> None:
+def _save_parquet(df: pd.DataFrame, path: Path, meta: dict[str, Any],
+                  attrs: dict[str, Any]) -> None:
     pa, pq = _pyarrow()
     table = pa.Table.from_pandas(df, preserve_index=False)
-    table = table.cast(_parquet_schema(table, meta))
+    table = table.cast(_parquet_schema(table, meta, attrs))
     with atomic_path(path) as tmp:
         pq.write_table(table, tmp, write_page_checksum=True)
 
 
-def _parquet_schema(table: Any, meta: dict[str, Any]) -> Any:
-    """The schema of a catalog table: units and descriptions per field, aeproc's metadata."""
+def _parquet_schema(table: Any, meta: dict[str, Any], attrs: dict[str, Any]) -> Any:
+    """The schema of a catalog table: units and descriptions per field, aeproc's metadata.
+
+    ``table`` is made from a frame without attrs (:func:`_bare`); ``attrs`` go into its
+    ``pandas`` metadata as ``pyarrow.Table.from_pandas`` puts a frame's attrs there (JSON,
+    left out when not serialisable), which ``pandas.read_parquet`` gives back.
+    """
     pa, _ = _pyarrow()
     fields = []
     for f in table.schema:
         unit, desc = describe(f.name)
         fields.append(f.with_metadata({"unit": unit, "description": desc}))
     schema_meta = {**(table.schema.metadata or {}), _PARQUET_KEY: json.dumps(meta)}
+    pandas_meta = schema_meta.get(b"pandas")
+    if pandas_meta is not None and attrs:
+        try:
+            json.dumps(attrs)
+        except (TypeError, ValueError):  # what pyarrow writes then: no attributes
+            pass
+        else:
+            described = json.loads(pandas_meta)
+            described["attributes"] = attrs
+            schema_meta[b"pandas"] = json.dumps(described).encode("utf8")
     return pa.schema(fields, metadata=schema_meta)
 
 
@@ -342,20 +381,46 @@ def _save_hdf5(df: pd.DataFrame, path: Path, meta: dict[str, Any]) -> None:
     with atomic_path(path) as tmp, h5py.File(tmp, "w") as f:
         _copy_other_groups(path, f)
         g = f.create_group("catalog")
-        for c in df.columns:
-            col = df[c]
-            if col.dtype.kind in "biuf":
-                ds = g.create_dataset(str(c), data=col.to_numpy())
-            else:  # strings (checked by _meta); the dtype is explicit for zero rows
-                text = h5py.string_dtype("utf-8")
-                ds = g.create_dataset(str(c), data=col.to_numpy(dtype=object), dtype=text)
-            unit, desc = describe(str(c))
-            ds.attrs["unit"] = unit
-            ds.attrs["description"] = desc
-        for k in ("columns", "dtypes", "attrs"):
-            g.attrs[k] = json.dumps(meta[k], ensure_ascii=False)
-        g.attrs["aeproc_version"] = meta["aeproc_version"]
-        g.attrs["n_rows"] = meta["n_rows"]
+        _h5_columns(g, [df])
+        _h5_meta(g, meta)
+
+
+def _h5_dtype(col: pd.Series) -> Any:
+    """The HDF5 dtype of a catalog column (strings, checked by :func:`_meta`: UTF-8 text,
+    explicit for zero rows)."""
+    import h5py
+
+    return col.to_numpy().dtype if col.dtype.kind in "biuf" else h5py.string_dtype("utf-8")
+
+
+def _h5_values(col: pd.Series) -> np.ndarray:
+    """The values of a catalog column as an HDF5 dataset takes them."""
+    return col.to_numpy() if col.dtype.kind in "biuf" else col.to_numpy(dtype=object)
+
+
+def _h5_describe(ds: Any, column: str) -> None:
+    """The ``unit`` and ``description`` attributes of a column's dataset."""
+    unit, desc = describe(column)
+    ds.attrs["unit"] = unit
+    ds.attrs["description"] = desc
+
+
+def _h5_columns(g: Any, parts: list[pd.DataFrame]) -> None:
+    """One dataset per column in the group ``g``, all rows at once: the rows of ``parts``
+    (consecutive frames with the same columns and dtypes), one after the other."""
+    for c in parts[0].columns:
+        values = [_h5_values(p[c]) for p in parts]
+        data = values[0] if len(values) == 1 else np.concatenate(values)
+        ds = g.create_dataset(str(c), data=data, dtype=_h5_dtype(parts[0][c]))
+        _h5_describe(ds, str(c))
+
+
+def _h5_meta(g: Any, meta: dict[str, Any]) -> None:
+    """The catalog group's attributes (module docstring)."""
+    for k in ("columns", "dtypes", "attrs"):
+        g.attrs[k] = json.dumps(meta[k], ensure_ascii=False)
+    g.attrs["aeproc_version"] = meta["aeproc_version"]
+    g.attrs["n_rows"] = meta["n_rows"]
 
 
 def load(path: str | os.PathLike[str], *, format: str | None = None) -> pd.DataFrame:
