@@ -287,7 +287,9 @@ def detect_to_file(
 
     The file loads to the frame ``save(detect(data, ...), output)`` writes (same rows,
     order, columns, dtypes and attrs), bit for bit. Per hit only the current superblock's
-    windows, onsets, tails and rows are held (:mod:`aeproc.detection._streaming`).
+    windows, onsets, tails and rows are held (:mod:`aeproc.detection._streaming`); an HDF5
+    catalog also holds up to 65 536 rows (one chunk, ~18 MB) until they fill a chunk or the
+    file is closed, so a small catalog is written unchunked, as ``save`` writes it.
     Parameters as :func:`detect`; ``output`` the catalog file (``.h5``, ``.parquet`` or
     ``.csv``); ``part_rows`` the most rows written at once.
 
