@@ -317,7 +317,7 @@ def _run_report(args: argparse.Namespace) -> int:
         results = process(args.experiment, progress=bar, **kwargs)
         out = report(results, args.output, fig_format=fig_format, dpi=dpi, progress=bar)
     print(f"{results.name}: {len(results.jumps) if results.jumps is not None else 0} jumps, "
-          + ", ".join(f"{len(c)} {r.upper()} hits" for r, c in results.catalogs.items())
+          + ", ".join(f"{results.catalogs.rows(r)} {r.upper()} hits" for r in results.catalogs)
           + f" -> {out}")
     _print_skipped(results)
     return 0

@@ -69,7 +69,7 @@ def summary_row(results: Any, fields: Mapping[str, Any]) -> dict[str, Any]:
     r = results
     row: dict[str, Any] = {"name": r.name, **fields}
     for role in _ROLES:
-        cat = r.catalogs.get(role)
+        cat = r.catalogs.get_columns(role)  # the few columns, not the whole catalog
         st = r.stats.get(role) or {}
         row[f"n_hits_{role}"] = len(cat) if cat is not None else 0
         row[f"energy_exponent_{role}"] = float(st.get("alpha", math.nan))

@@ -22,12 +22,15 @@ everything that does not depend on it is still computed.
 
 The room is a package: :mod:`~aeproc.pipeline._run` (the entry points),
 :mod:`~aeproc.pipeline._steps` (the steps and their progress units),
-:mod:`~aeproc.pipeline._layers` (settings layers, seed and provenance) and
-:mod:`~aeproc.pipeline._results` (:class:`Results`); everything public is imported here.
+:mod:`~aeproc.pipeline._layers` (settings layers, seed and provenance),
+:mod:`~aeproc.pipeline._catalogs` (:class:`Catalogs`, the catalogs of a run in temporary files,
+a few columns in memory) and :mod:`~aeproc.pipeline._results` (:class:`Results`); everything
+public is imported here.
 
 May import: aeproc.analysis, aeproc.detection, aeproc.settings, aeproc.io, aeproc.core, models
 """
 
+from aeproc.pipeline._catalogs import Catalogs
 from aeproc.pipeline._layers import (
     detection_settings,
     read_settings_file,
@@ -44,6 +47,7 @@ from aeproc.pipeline._run import (
     stack_experiment,
 )
 from aeproc.pipeline._steps import (
+    CATALOG_COLUMNS,
     SUBSTEPS,
     energy_statistics,
     progress_bar,
@@ -52,9 +56,11 @@ from aeproc.pipeline._steps import (
 )
 
 __all__ = [
+    "CATALOG_COLUMNS",
     "DEFAULT_SEED",
     "STEPS",
     "SUBSTEPS",
+    "Catalogs",
     "Results",
     "check_outputs",
     "detect_recordings",

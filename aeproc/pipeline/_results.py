@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+from collections.abc import MutableMapping
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 from aeproc.core._version import __version__
+from aeproc.pipeline._catalogs import Catalogs
 
 if TYPE_CHECKING:  # pragma: no cover
     import pandas as pd
@@ -25,8 +27,13 @@ class Results:
         Experiment name.
     experiment : dict
         Experiment parameters (normal stress, rate, area, ...) for the report.
-    catalogs : dict role -> DataFrame
-        Hit catalogs of the ``lf`` and ``hf`` channels (docs/design.md columns).
+    catalogs : Catalogs (mapping role -> DataFrame)
+        Hit catalogs of the ``lf`` and ``hf`` channels (docs/design.md columns). A detected
+        catalog lives in a temporary file until it is first asked for whole
+        (``catalogs["hf"]``: loaded and kept); ``catalogs.columns(role)`` is the few columns
+        the steps and the report use, ``catalogs.rows(role)`` the hit count and
+        ``catalogs.path(role)`` the file, none of which loads the catalog
+        (:class:`aeproc.pipeline.Catalogs`). A dict given here is wrapped.
     spans_ns : dict role -> (start_ns, end_ns)
         Record span of each role (``"force"`` included), int64 ns since the epoch.
     spectra : dict role -> AverageSpectrum
@@ -57,7 +64,7 @@ class Results:
 
     name: str = "experiment"
     experiment: dict[str, Any] = field(default_factory=dict)
-    catalogs: dict[str, pd.DataFrame] = field(default_factory=dict)
+    catalogs: MutableMapping[str, pd.DataFrame] = field(default_factory=Catalogs)
     spans_ns: dict[str, tuple[int, int]] = field(default_factory=dict)
     spectra: dict[str, Any] = field(default_factory=dict)
     peaks: dict[str, pd.DataFrame] = field(default_factory=dict)
@@ -72,6 +79,10 @@ class Results:
     settings: dict[str, Any] = field(default_factory=dict)
     provenance: dict[str, Any] = field(default_factory=dict)
     skipped: dict[str, str] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.catalogs, Catalogs):
+            self.catalogs = Catalogs(self.catalogs)
 
     @property
     def displacement_rate_m_per_s(self) -> float | None:
@@ -103,6 +114,9 @@ class Results:
                  f"{self.name!r}, run {p.get('created_utc', '')}",
                  f"# seed: {self.seed} (give it back with --seed {self.seed} / rng={self.seed})",
                  f"# command line: {' '.join(p.get('command_line') or [])}"]
+        for role, rec in sorted(self.settings.get("catalogs_supplied", {}).items()):
+            lines.append(f"# {role} catalog supplied by the caller ({rec.get('rows')} rows), not "
+                         "detected in this run: give it back (catalogs=) to reproduce")
         for role, per_trace in sorted(self.settings.get("thresholds_V", {}).items()):
             for tid, thr in sorted(per_trace.items()):
                 lines.append(f"# threshold used: {role} {tid} {thr!r} V")

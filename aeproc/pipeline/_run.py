@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import os
 import sys
-from collections.abc import Collection, Sequence
+from collections.abc import Collection, Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -41,6 +41,7 @@ from aeproc.pipeline._steps import (
     _stats,
     _Ticks,
     _traces,
+    check_catalogs,
     progress_bar,
     progress_units,
 )
@@ -107,6 +108,7 @@ def process(
     shear_area_m2: float | None = None,
     displacement_rate_m_per_s: float | None = None,
     command_line: Sequence[str] | None = None,
+    catalogs: Mapping[str, pd.DataFrame] | None = None,
     **options: Any,
 ) -> Results:
     """Process one experiment: detection, spectra, jumps, stacks, statistics, provenance.
@@ -141,6 +143,16 @@ def process(
         Override (or supply, for a Stream) the experiment's values.
     command_line : sequence of str, optional
         The command that ran this, recorded in the provenance (default ``sys.argv``).
+    catalogs : mapping of role to DataFrame, optional
+        Catalogs computed elsewhere (e.g. detected in parallel blocks), per role (``"lf"``,
+        ``"hf"``): a role given here is not detected; its catalog is used as is (not
+        copied) by every later step and is ``Results.catalogs[role]``. It needs the
+        columns of the steps run (:data:`aeproc.pipeline.CATALOG_COLUMNS`; ``onset_ns``
+        always) and its ``trace_id`` values must be traces of that role in the recording.
+        ``Results.settings["catalogs_supplied"]`` and ``Results.provenance
+        ["catalogs_supplied"]`` record each one (rows, its ``attrs["inputs"]``), and the
+        thresholds come from its ``attrs["traces"]``. Used even when ``"detect"`` is not in
+        ``steps``. Checked (roles, columns, dtypes) before any data are read.
     **options
         Flat settings over ``settings`` (:meth:`aeproc.settings.Processing.with_options`):
         ``min_drop_Pa=42.0``, ``n_boot=200``, ``detect_options={"hf": {"threshold_V":
@@ -158,6 +170,7 @@ def process(
     for s in steps:
         choice("step", s, STEPS)
     Processing().with_options(**options)  # bad options fail before any file is read
+    supplied = check_catalogs(catalogs, steps)
     rng, seed, rng_info = _seeded(rng)
     exp, stream, inputs = _open(source)
     cfg = resolve_settings(exp, settings, **options)
@@ -180,7 +193,7 @@ def process(
             res.spans_ns[role] = (min(int(t.stats.starttime.ns) for t in trs),
                                   max(int(t.stats.endtime.ns) for t in trs))
     work = [
-        ("detect", lambda: _detect(res, by_role, cfg.detection)),
+        ("detect", lambda: _detect(res, by_role, cfg.detection, supplied=supplied)),
         ("spectra", lambda: _spectra(res, by_role, cfg.spectra)),
         ("jumps", lambda: _jumps(res, by_role["force"], cfg.jumps,
                                  calibration_N_per_V=calibration_N_per_V,
@@ -188,6 +201,8 @@ def process(
         ("stacks", lambda: _stacks(res, by_role, cfg.stacks, rate=rate, rng=rng)),
         ("stats", lambda: _stats(res, cfg.statistics, rng=rng)),
     ]
+    if supplied and "detect" not in steps:  # handed-in catalogs serve the later steps
+        _detect(res, by_role, cfg.detection, supplied=supplied, detect=False)
     units = progress_units(cfg)
     with progress_bar(progress, desc=res.name, total=sum(units[n] for n in steps)) as bar:
         ticks = _Ticks(bar)

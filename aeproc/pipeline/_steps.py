@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import contextlib
 import contextvars
-from collections.abc import Iterator, Mapping
+from collections.abc import Collection, Iterator, Mapping
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -19,6 +19,7 @@ from aeproc.settings.processing import ROLES
 from models._checks import positive
 
 if TYPE_CHECKING:  # pragma: no cover
+    import pandas as pd
     from obspy import Stream, Trace
 
 
@@ -120,69 +121,282 @@ class _Ticks:
             self.bar.set_postfix_str(text, refresh=True)  # each sub-step is named on screen
 
 
-def _detect(res: Results, by_role, detection: Mapping[str, Detection]) -> None:
+#: Catalog columns each step reads (a catalog handed to :func:`process` needs those of the
+#: steps it runs; ``onset_ns`` always: record span checks, figures).
+CATALOG_COLUMNS: dict[str, tuple[str, ...]] = {
+    "detect": ("onset_ns",),
+    "spectra": ("trace_id", "onset_sample"),
+    "stacks": ("onset_ns", "signal_strength_Vs"),
+    "stats": ("signal_strength_Vs",),
+}
+
+
+def check_catalogs(catalogs: Mapping[str, Any] | None,
+                   steps: Collection[str]) -> dict[str, pd.DataFrame]:
+    """The catalogs handed to :func:`process` (``catalogs=``), checked before any data are read.
+
+    Each key must be a role of :data:`aeproc.settings.processing.ROLES`, each value a
+    DataFrame with the columns the requested ``steps`` read (:data:`CATALOG_COLUMNS`),
+    ``onset_ns`` and ``onset_sample`` as integers and ``signal_strength_Vs`` as numbers.
+
+    Raises
+    ------
+    AeprocError
+        One line naming the role, the column or type found and what is allowed.
+    """
+    import pandas as pd
+
+    if catalogs is None:
+        return {}
+    if not isinstance(catalogs, Mapping):
+        raise AeprocError(f"catalogs must be a mapping role -> DataFrame (roles "
+                          f"{', '.join(ROLES)}), got {type(catalogs).__name__}")
+    need = sorted({c for step in ("detect", *steps) for c in CATALOG_COLUMNS.get(step, ())})
+    out: dict[str, pd.DataFrame] = {}
+    for role, cat in catalogs.items():
+        if role not in ROLES:
+            raise AeprocError(f"catalogs: unknown role {role!r}; allowed: {', '.join(ROLES)}")
+        if not isinstance(cat, pd.DataFrame):
+            raise AeprocError(f"catalogs[{role!r}] must be a pandas DataFrame (a hit catalog), "
+                              f"got {type(cat).__name__}")
+        missing = [c for c in need if c not in cat.columns]
+        if missing:
+            raise AeprocError(f"catalogs[{role!r}] lacks column(s) {missing}, needed by the "
+                              f"steps {', '.join(sorted(steps))}; it has {list(cat.columns)}")
+        for col, kinds, what in (("onset_ns", "iu", "integers (ns since the epoch)"),
+                                 ("onset_sample", "iu", "integers (samples)"),
+                                 ("signal_strength_Vs", "iuf", "numbers (V s)")):
+            if col in cat.columns and cat[col].dtype.kind not in kinds:
+                raise AeprocError(f"catalogs[{role!r}] column {col!r} has dtype "
+                                  f"{cat[col].dtype}; allowed: {what}")
+        out[role] = cat
+    return out
+
+
+def _thresholds_of(res: Results, role: str, cat: pd.DataFrame,
+                   used: Mapping[str, Any]) -> None:
+    """Record the threshold each trace of a role's catalog used (its ``attrs["traces"]``)."""
+    traces = (cat.attrs.get("traces") or {}) if isinstance(cat.attrs, Mapping) else {}
+    thresholds = [i["threshold_V"] for i in traces.values()
+                  if isinstance(i, Mapping) and i.get("threshold_V") is not None]
+    res.settings.setdefault("detect_used", {})[role] = {
+        **used, "threshold_V": max(thresholds) if thresholds else None}
+    res.settings.setdefault("thresholds_V", {})[role] = {
+        tid: i.get("threshold_V") for tid, i in traces.items() if isinstance(i, Mapping)}
+
+
+def _supplied(res: Results, by_role, role: str, cat: pd.DataFrame) -> None:
+    """Install a catalog handed to :func:`process`: checked against the role's traces and
+    recorded as supplied (settings and provenance), not detected."""
+    import pandas as pd
+
+    ids = {tr.id for tr in by_role[role]}
+    if not ids:
+        raise AeprocError(f"catalogs[{role!r}] was given but the recording has no channel "
+                          f"with role {role!r}")
+    if "trace_id" in cat.columns:
+        found = set(map(str, pd.unique(cat["trace_id"])))
+        if found - ids:
+            raise AeprocError(f"catalogs[{role!r}] has trace_id(s) {sorted(found - ids)} that "
+                              f"are not {role.upper()} traces of the recording; allowed: "
+                              f"{sorted(ids)}")
+    record = {"rows": len(cat), "detected": False,
+              "inputs": list((cat.attrs or {}).get("inputs") or [])}
+    res.settings.setdefault("catalogs_supplied", {})[role] = record
+    res.provenance.setdefault("catalogs_supplied", {})[role] = record
+    _thresholds_of(res, role, cat, {**((cat.attrs or {}).get("detector") or {}),
+                                    "catalog": "supplied"})
+    res.catalogs[role] = cat
+
+
+def _detect(res: Results, by_role, detection: Mapping[str, Detection], *,
+            supplied: Mapping[str, pd.DataFrame] | None = None, detect: bool = True) -> None:
+    """Each role's catalog: the one handed in (``supplied``), else detected (when ``detect``)
+    and written a superblock at a time to a temporary file, of which only
+    :data:`~aeproc.pipeline._catalogs.COLUMNS` are read back (:mod:`aeproc.pipeline._catalogs`).
+    """
     from obspy import Stream
 
-    from aeproc.detection.detector import detect
+    from aeproc.detection.detector import detect_to_file
+    from aeproc.pipeline._catalogs import catalog_folder, read_columns
 
+    supplied = supplied or {}
+    folder = None
     for role in ROLES:
         key = f"detect:{role}"
-        if not by_role[role]:
+        if role in supplied:
+            _supplied(res, by_role, role, supplied[role])
+            cat = supplied[role]
+        elif not detect:
+            continue
+        elif not by_role[role]:
             res.skipped[key] = f"no channel with role {role!r} in the recording"
             continue
-        with _step(res, key):
-            s = detection[role]
-            cat = detect(Stream(by_role[role]), s, roles=(role,),
-                         displacement_rate_m_per_s=res.displacement_rate_m_per_s)
-            thresholds = [i["threshold_V"] for i in cat.attrs["traces"].values()
-                          if i["threshold_V"] is not None]
-            res.settings.setdefault("detect_used", {})[role] = {
-                **s.options(), "threshold_V": max(thresholds) if thresholds else None}
-            res.settings.setdefault("thresholds_V", {})[role] = {
-                tid: i["threshold_V"] for tid, i in cat.attrs["traces"].items()}
-            res.catalogs[role] = cat
-            if not len(cat):
-                res.skipped[f"catalog:{role}"] = (
-                    f"the {role.upper()} catalog is empty: no hit crossed the detection "
-                    f"threshold ({s.hits.to_dict()})"
-                )
+        else:
+            with _step(res, key):
+                s = detection[role]
+                folder = folder or catalog_folder()
+                path = folder.path / f"catalog_{role}.h5"
+                ids = detect_to_file(Stream(by_role[role]), s, output=path, roles=(role,),
+                                     displacement_rate_m_per_s=res.displacement_rate_m_per_s)
+                cat = read_columns(path, ids["trace_id"].array, ids.attrs)
+                _thresholds_of(res, role, cat, s.options())
+                res.catalogs.attach(role, path, cat, folder)
+            if role not in res.catalogs:
+                continue
+        if not len(cat):
+            why = ("the catalog handed in has no rows" if role in supplied else
+                   f"no hit crossed the detection threshold ({detection[role].hits.to_dict()})")
+            res.skipped[f"catalog:{role}"] = f"the {role.upper()} catalog is empty: {why}"
+
+
+#: Hits whose spectra are computed at once (:func:`_role_spectrum`); more spectra than this
+#: go to a scratch file, averaged a block of frequencies at a time.
+SPECTRA_BATCH_HITS = 8192
+#: Bytes of spectra (all hits x a block of ≥ 2 frequency bins) averaged at once from the
+#: scratch file (the average's temporaries are ~3 times this).
+SPECTRA_BLOCK_BYTES = 1 << 24
 
 
 def _spectra(res: Results, by_role, spectra: Mapping[str, Spectra]) -> None:
-    from obspy import Stream
-
     for role in ROLES:
         key = f"spectra:{role}"
-        cat = res.catalogs.get(role)
+        cat = res.catalogs.get_columns(role)
         if cat is None or not len(cat):
             res.skipped[key] = f"no {role.upper()} events to take spectra of"
             continue
         with _step(res, key):
-            from aeproc.analysis.spectra import average_spectrum, catalog_spectra, spectral_peaks
+            from aeproc.analysis.spectra import spectral_peaks
 
             s = spectra[role]
             rows = cat if s.spectrum_max_events is None else cat.iloc[:s.spectrum_max_events]
-            import warnings
-
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", UserWarning)  # dropped edge hits: counted below
-                per_trace = catalog_spectra(Stream(by_role[role]), rows,
-                                            window_s=s.spectrum_window_s,
-                                            pretrigger_s=s.spectrum_pretrigger_s,
-                                            incomplete="drop")
-            if not per_trace:
-                raise AeprocError(f"every {role.upper()} hit's frame runs past the record")
-            # one average per role over the traces that share the first trace's frequencies
-            first = next(iter(per_trace.values()))
-            same = [s for s in per_trace.values() if np.array_equal(s.freqs_Hz, first.freqs_Hz)]
-            amps = np.concatenate([s.amplitudes for s in same])
-            avg = average_spectrum(first.freqs_Hz, amps)
+            avg, unit = _role_spectrum(by_role[role], rows, s, role=role)
             res.spectra[role] = avg
-            res.spectrum_units[role] = first.unit
-            f = first.freqs_Hz
+            res.spectrum_units[role] = unit
+            f = avg.freqs_Hz
             res.peaks[role] = spectral_peaks(f, avg.mean, fmin_Hz=f[1],
-                                             min_prominence_dB=spectra[role].peak_prominence_dB,
+                                             min_prominence_dB=s.peak_prominence_dB,
                                              max_peaks=5)
+
+
+def _role_spectrum(traces: list, rows: pd.DataFrame, s: Spectra, *, role: str,
+                   batch_hits: int = SPECTRA_BATCH_HITS,
+                   block_bytes: int = SPECTRA_BLOCK_BYTES) -> tuple[Any, str]:
+    """(average spectrum, unit) of the hits ``rows`` of one role, in bounded memory.
+
+    :func:`aeproc.analysis.spectra.catalog_spectra` of the rows (hits whose frame runs past
+    the record dropped), one trace at a time (sorted ids) and ``batch_hits`` hits at a
+    time; the spectra of the traces sharing the first trace's frequencies are averaged
+    (:func:`aeproc.analysis.spectra.average_spectrum`). Up to ``batch_hits`` spectra stay in
+    memory; more go to an (unlinked) scratch file laid out by blocks of frequency bins, each
+    block's columns contiguous for all hits, and are averaged one block (about
+    ``block_bytes``, at least two bins) at a time: each bin's mean, spread and quantiles are
+    those of its own column, so the result is that of the whole matrix, bit for bit.
+    """
+    import warnings
+
+    import pandas as pd
+    from obspy import Stream
+
+    from aeproc.analysis.spectra import average_spectrum, catalog_spectra
+
+    tid = rows["trace_id"]
+    codes, ids = (tid.cat.codes.to_numpy(), list(tid.cat.categories)) if isinstance(
+        tid.dtype, pd.CategoricalDtype) else pd.factorize(tid.to_numpy(dtype=object))
+    order = sorted(range(len(ids)), key=lambda k: str(ids[k]))  # as catalog_spectra groups
+    stream = Stream(traces)
+    first = None
+    tiles: _Tiles | None = None
+    held: list[np.ndarray] = []
+    try:
+        for k in order:
+            at = np.flatnonzero(codes == k)
+            for lo in range(0, at.size, batch_hits):
+                sub = rows.iloc[at[lo:lo + batch_hits]][["onset_sample"]].assign(
+                    trace_id=str(ids[k]))
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore", UserWarning)  # dropped edge hits
+                    got = catalog_spectra(stream, sub, window_s=s.spectrum_window_s,
+                                          pretrigger_s=s.spectrum_pretrigger_s,
+                                          incomplete="drop")
+                for es in got.values():
+                    first = first or es
+                    if not np.array_equal(es.freqs_Hz, first.freqs_Hz):
+                        continue
+                    amps = np.ascontiguousarray(es.amplitudes, dtype=np.float64)
+                    if tiles is None and sum(map(len, held)) + len(amps) > batch_hits:
+                        tiles = _Tiles(len(rows), first.freqs_Hz.size, block_bytes)
+                        for h in held:
+                            tiles.append(h)
+                        held = []
+                    if tiles is None:
+                        held.append(amps)
+                    else:
+                        tiles.append(amps)
+        if first is None:
+            raise AeprocError(f"every {role.upper()} hit's frame runs past the record")
+        f = first.freqs_Hz
+        if tiles is None:
+            return average_spectrum(f, np.concatenate(held)), first.unit
+        return tiles.average(f), first.unit
+    finally:
+        if tiles is not None:
+            tiles.close()
+
+
+class _Tiles:
+    """Spectra (rows) of up to ``n_max`` hits in an unlinked scratch file, by column blocks.
+
+    Block ``b`` holds columns ``edges[b]:edges[b+1]`` of every row, contiguous (row-major
+    ``n_max x width``): appending a batch of rows writes one slab per block; averaging reads
+    one block at a time (``np.fromfile``, no map whose pages would stay resident).
+    """
+
+    def __init__(self, n_max: int, n_cols: int, block_bytes: int) -> None:
+        import tempfile
+
+        from aeproc.io._scratch import scratch_root
+
+        # blocks of ≥ 2 columns: numpy then sums each column row after row, as over the
+        # whole matrix (a single column would be summed pairwise: another rounding)
+        width = max(2, int(block_bytes) // (8 * max(n_max, 1)))
+        edges = [*range(0, n_cols, width), n_cols]
+        if len(edges) > 2 and edges[-1] - edges[-2] == 1:
+            del edges[-2]
+        self.edges, self.n_max, self.n = edges, n_max, 0
+        self.offsets = [8 * n_max * c0 for c0 in edges[:-1]]  # bytes: block b at n_max*c0
+        root = scratch_root()
+        root.mkdir(parents=True, exist_ok=True)
+        self.fh = tempfile.TemporaryFile(  # noqa: SIM115 (closed in close())
+            dir=root, prefix="aeproc-scratch-spectra-")
+
+    def append(self, amps: np.ndarray) -> None:
+        """Rows ``amps`` (float64, C order) after those already written."""
+        r = len(amps)
+        if self.n + r > self.n_max:
+            raise AeprocError(f"more spectra ({self.n + r}) than the {self.n_max} hits")
+        for off, c0, c1 in zip(self.offsets, self.edges[:-1], self.edges[1:], strict=True):
+            self.fh.seek(off + 8 * self.n * (c1 - c0))
+            self.fh.write(np.ascontiguousarray(amps[:, c0:c1]).tobytes())
+        self.n += r
+
+    def average(self, f: np.ndarray) -> Any:
+        """:func:`aeproc.analysis.spectra.average_spectrum` of the rows, block by block."""
+        from aeproc.analysis.spectra import AverageSpectrum, average_spectrum
+
+        parts = []
+        for off, c0, c1 in zip(self.offsets, self.edges[:-1], self.edges[1:], strict=True):
+            self.fh.seek(off)
+            block = np.frombuffer(self.fh.read(8 * self.n * (c1 - c0)), dtype=np.float64)
+            parts.append(average_spectrum(f[c0:c1], block.reshape(self.n, c1 - c0)))
+        p0 = parts[0]
+        return AverageSpectrum(
+            f, np.concatenate([p.mean for p in parts]), np.concatenate([p.std for p in parts]),
+            np.concatenate([p.sem for p in parts]), p0.quantile_levels,
+            np.concatenate([p.quantiles for p in parts], axis=1), self.n, p0.average)
+
+    def close(self) -> None:
+        self.fh.close()
 
 
 def _jumps(res: Results, force: list, cfg: Jumps, *, calibration_N_per_V: float | None,
@@ -249,7 +463,7 @@ def _stacks(res: Results, by_role, cfg: Stacks, *, rate: float | None,
             res.stacks["stress"] = stack(res.stress, res.jumps, step=step, name="stress",
                                          **{**common, "n_null": 0})
     for role in ROLES:
-        cat = res.catalogs.get(role)
+        cat = res.catalogs.get_columns(role)
         if cat is None:
             res.skipped[f"stack:{role}"] = res.skipped.get(f"detect:{role}", "no catalog")
             continue
@@ -274,7 +488,7 @@ def _stacks(res: Results, by_role, cfg: Stacks, *, rate: float | None,
             res.stacks["hf_rms"] = stack(env, res.jumps, name="hf_rms", **common)
             if n_null:
                 res.significance["hf_rms"] = res.stacks["hf_rms"].significance(precursor)
-    lf = res.catalogs.get("lf")
+    lf = res.catalogs.get_columns("lf")
     if not rate:
         res.skipped["coincidence"] = ("displacement_rate_m_per_s unknown (not in the "
                                       "experiment file): the tolerance is a displacement")
@@ -290,7 +504,7 @@ def _stacks(res: Results, by_role, cfg: Stacks, *, rate: float | None,
 def _stats(res: Results, cfg: Statistics, *, rng: np.random.Generator) -> None:
     for role in ROLES:
         key = f"stats:{role}"
-        cat = res.catalogs.get(role)
+        cat = res.catalogs.get_columns(role)
         if cat is None or not len(cat):
             res.skipped[key] = f"no {role.upper()} events for energy statistics"
             continue

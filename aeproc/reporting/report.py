@@ -101,6 +101,14 @@ def _embed(fig: Any, key: str, *, fig_format: str, dpi: int, link: str | None) -
 # --------------------------------------------------------------------------------------
 
 
+def _hit_columns(r: Any) -> dict[str, Any]:
+    """Role -> the catalog columns the report uses, without loading whole catalogs
+    (``Results.catalogs.columns``; a plain mapping of DataFrames as it is)."""
+    cats = r.catalogs
+    light = getattr(cats, "columns", None)
+    return {role: light(role) if callable(light) else cats[role] for role in cats}
+
+
 def figures(results: Any, *, progress: Callable[[int], None] | None = None) -> dict[str, Any]:
     """Draw the report's figures for ``results``; keys as :data:`FIGURES`.
 
@@ -108,6 +116,24 @@ def figures(results: Any, *, progress: Callable[[int], None] | None = None) -> d
     or embed what exists and explain the rest. ``progress`` is called with 1 after each
     figure (drawn or not).
     """
+    out: dict[str, Any] = {}
+    for key, make in _makers(results).items():
+        out[key] = _draw(key, make)
+        _tick(progress)
+    return out
+
+
+def _draw(key: str, make: Callable[[], Any]) -> Any:
+    """One figure, or the reason it could not be drawn."""
+    try:
+        return make()
+    except Exception as exc:  # a report must say what failed, not crash on it
+        log.warning("figure %s could not be drawn", key, exc_info=True)
+        return f"could not be drawn: {type(exc).__name__}: {exc}"
+
+
+def _makers(results: Any) -> dict[str, Callable[[], Any]]:
+    """Key -> a function drawing that figure of ``results`` (:data:`FIGURES` order)."""
     from aeproc.reporting import figures as fg
 
     r = results
@@ -115,8 +141,9 @@ def figures(results: Any, *, progress: Callable[[int], None] | None = None) -> d
     rate = r.displacement_rate_m_per_s
     origin = r.origin_ns
     end = max((s[1] for s in r.spans_ns.values()), default=None)
+    cats = _hit_columns(r)
     makers = {
-        "fig7": lambda: fg.fig_stress_events(r.stress, r.catalogs, jumps=r.jumps,
+        "fig7": lambda: fg.fig_stress_events(r.stress, cats, jumps=r.jumps,
                                             displacement_rate_m_per_s=rate, origin_ns=origin,
                                             reasons=reasons),
         "fig8": lambda: fg.fig_spectra(r.spectra, peaks=r.peaks, units=r.spectrum_units,
@@ -126,23 +153,15 @@ def figures(results: Any, *, progress: Callable[[int], None] | None = None) -> d
         "fig9_energy": lambda: fg.fig_stacks(r.stacks, names=("lf_energy", "hf_energy", "hf_rms"),
                                             significance=r.significance, reasons=reasons),
         "fig10": lambda: fg.fig_energy_distributions(
-            {k: r.catalogs.get(k) for k in ("lf", "hf")},
+            {k: cats.get(k) for k in ("lf", "hf")},
             fits={k: v for k, v in r.stats.items() if isinstance(v, Mapping)},
             model=r.model.get("energies"), reasons=reasons),
         "fig11": lambda: fg.fig_energy_release(
-            {k: r.catalogs.get(k) for k in ("lf", "hf")}, displacement_rate_m_per_s=rate,
+            {k: cats.get(k) for k in ("lf", "hf")}, displacement_rate_m_per_s=rate,
             origin_ns=origin or 0, end_ns=end, model=r.model.get("energy_release"),
             reasons=reasons),
     }
-    out: dict[str, Any] = {}
-    for key, make in makers.items():
-        try:
-            out[key] = make()
-        except Exception as exc:  # a report must say what failed, not crash on it
-            log.warning("figure %s could not be drawn", key, exc_info=True)
-            out[key] = f"could not be drawn: {type(exc).__name__}: {exc}"
-        _tick(progress)
-    return out
+    return makers
 
 
 def _tick(progress: Callable[[int], None] | None) -> None:
@@ -214,8 +233,9 @@ def _experiment_table(r: Any) -> str:
 
 def _catalog_table(r: Any) -> str:
     rows = []
+    cats = _hit_columns(r)
     for role in ("lf", "hf"):
-        cat = r.catalogs.get(role)
+        cat = cats.get(role)
         if cat is None:
             rows.append((role.upper(), 0, None, None, None, None, None))
             continue
@@ -387,8 +407,23 @@ def render(results: Any, *, dpi: int = 110, fig_format: str = "png",
 
     fig_format, dpi = figure_options(fig_format, dpi)
     r = results
-    figs = figures(r, progress=progress) if figs is None else figs
     links = dict(links or {})
+    if figs is None:  # each figure drawn, embedded and closed before the next: one in memory
+        import matplotlib.pyplot as plt
+
+        figs = {}
+        bodies: dict[str, str] = {}
+        for key, make in _makers(r).items():
+            fig = _draw(key, make)
+            _tick(progress)
+            if isinstance(fig, str):
+                figs[key] = fig
+                continue
+            bodies[key] = _embed(fig, key, fig_format=fig_format, dpi=dpi, link=links.get(key))
+            plt.close(fig)
+            figs[key] = bodies[key]
+    else:
+        bodies = {}
     parts = [
         "<!DOCTYPE html>",
         '<html lang="en"><head><meta charset="utf-8">',
@@ -400,7 +435,7 @@ def render(results: Any, *, dpi: int = 110, fig_format: str = "png",
     ]
     skipped = dict(r.skipped)
     for key, fig in figs.items():
-        if isinstance(fig, str):
+        if key not in bodies and isinstance(fig, str):
             skipped[f"figure {key}"] = fig
     if skipped:
         parts.append('<section class="skipped" id="not-computed"><h2>What could not be '
@@ -417,11 +452,12 @@ def render(results: Any, *, dpi: int = 110, fig_format: str = "png",
               "<h2>Figures</h2>"]
     for key, fig in figs.items():
         cap = html.escape(_CAPTIONS[key])
-        if isinstance(fig, str):
+        if key not in bodies and isinstance(fig, str):
             parts.append(f'<figure id="{key}"><p>{html.escape(fig)}</p>'
                          f"<figcaption>{cap}</figcaption></figure>")
         else:
-            body = _embed(fig, key, fig_format=fig_format, dpi=dpi, link=links.get(key))
+            body = bodies.get(key) or _embed(fig, key, fig_format=fig_format, dpi=dpi,
+                                             link=links.get(key))
             parts.append(f'<figure id="{key}">{body}<figcaption>{cap}</figcaption></figure>')
         _tick(progress)
     parts += ["<h2>Provenance</h2>", _provenance(r), "</body></html>"]
@@ -477,9 +513,10 @@ def report(source: Any, out_html: str | Path, *, model: Mapping[str, Any] | None
                    else process(source, progress=bar, **process_kw))  # adds its own units
         if model:
             results.model = {**results.model, **model}
-        figs = figures(results, progress=tick)
+        figs = None  # png, svg: drawn, embedded and closed one at a time by render
         links = {}
         if fig_format == "pdf":
+            figs = figures(results, progress=tick)
             for key, fig in figs.items():
                 if not isinstance(fig, str):
                     links[key] = f"{out.stem}.{key}.pdf"
