@@ -15,15 +15,13 @@ thread each, as many as cores or ``workers``; no dashboard; quiet logs), closed 
 
 from __future__ import annotations
 
-import contextlib
-import logging
 import os
 import sys
-from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from aeproc.campaign._cluster import check_cluster_options, client_of
 from aeproc.campaign.config import Campaign
 from aeproc.campaign.tasks import TaskSpec, is_done, read_summary, run_task, task_key
 from aeproc.core._util import get_logger
@@ -91,46 +89,6 @@ def _specs(c: Campaign, out: Path) -> list[TaskSpec]:
     return specs
 
 
-@contextlib.contextmanager
-def _client(scheduler: Any, workers: int | None) -> Iterator[Any]:
-    """The Dask client of ``scheduler`` (see the module docstring)."""
-    from distributed import Client, LocalCluster
-
-    if isinstance(scheduler, Client):
-        yield scheduler
-        return
-    if scheduler is not None:
-        if workers is not None:
-            log.warning("workers = %d ignored: the cluster at %s has its own", workers, scheduler)
-        if scheduler == "config":
-            import dask.config
-
-            scheduler = dask.config.get("scheduler-address", None)
-            if not scheduler:
-                raise AeprocError("scheduler = 'config' but Dask's configuration sets no "
-                                  "scheduler-address (DASK_SCHEDULER_ADDRESS or a dask "
-                                  "config file); give the address instead")
-        with Client(scheduler) as client:
-            yield client
-        return
-    n = workers or os.cpu_count() or 1
-    with LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                      dashboard_address=None, silence_logs=logging.ERROR) as cluster, \
-            Client(cluster) as client:
-        yield client
-
-
-def _check_cluster_options(scheduler: Any, workers: int | None) -> None:
-    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int)
-                                or workers < 1):
-        raise AeprocError(f"workers = {workers!r}: must be an integer ≥ 1")
-    if scheduler is None or (isinstance(scheduler, str) and scheduler):
-        return
-    if type(scheduler).__name__ != "Client":  # a distributed.Client (not imported for this)
-        raise AeprocError(f"scheduler = {scheduler!r}: must be an address such as "
-                          "'tcp://host:8786', 'config' or a distributed.Client")
-
-
 def run_campaign(campaign: Campaign | str | os.PathLike[str], out_dir: str | os.PathLike[str],
                  *, scheduler: Any = None, workers: int | None = None,
                  progress: bool | None = None) -> CampaignResult:
@@ -155,7 +113,7 @@ def run_campaign(campaign: Campaign | str | os.PathLike[str], out_dir: str | os.
     CampaignResult
         One experiment's failure is in ``failed`` with its reason; the others finish.
     """
-    _check_cluster_options(scheduler, workers)
+    check_cluster_options(scheduler, workers)
     c = campaign if isinstance(campaign, Campaign) else Campaign.load(campaign)
     out = Path(out_dir)
     check_output(out, inputs=c.inputs(), what="campaign output folder", folder=True)
@@ -197,7 +155,7 @@ def _submit(todo: list[TaskSpec], scheduler: Any, workers: int | None, result: C
     from tqdm.auto import tqdm
 
     show = sys.stderr.isatty() if progress is None else bool(progress)
-    with _client(scheduler, workers) as client, \
+    with client_of(scheduler, workers) as client, \
             tqdm(total=len(todo), desc=desc, unit="experiment", disable=not show) as bar:
         todo = _split_specs(todo, split, len(client.scheduler_info().get("workers", {})))
         futures = {client.submit(run_task, s, key=f"aeproc-campaign-{s.name}-{s.key[:16]}",

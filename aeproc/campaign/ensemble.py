@@ -4,7 +4,7 @@ An ensemble (the ``[ensemble]`` table of a TOML file, :class:`Ensemble`) is a ba
 configuration, a parameter grid ``{name: [values]}`` (the Cartesian product of the
 lists: the parameter points) and a number of seeds. :func:`run_ensemble` runs one Dask
 task per (parameter point, seed) on the campaign engine's cluster
-(:func:`aeproc.campaign.engine._client`: an embedded ``LocalCluster`` or an address) and
+(:func:`aeproc.campaign._cluster.client_of`: an embedded ``LocalCluster`` or an address) and
 aggregates the runs of each point against the theory the models provide.
 
 Kinds
@@ -469,10 +469,10 @@ def run_ensemble(ensemble: Ensemble | str | os.PathLike[str], out_dir: str | os.
     -------
     EnsembleResult
     """
-    from aeproc.campaign.engine import _check_cluster_options
+    from aeproc.campaign._cluster import check_cluster_options
     from aeproc.core.outputs import check_output
 
-    _check_cluster_options(scheduler, workers)
+    check_cluster_options(scheduler, workers)
     e = ensemble if isinstance(ensemble, Ensemble) else Ensemble.load(ensemble)
     out = Path(out_dir)
     inputs = [e.folder / e.base["file"]] if e.kind == "scene" and e.base["file"] else []
@@ -500,10 +500,10 @@ def _submit(todo: list[dict[str, Any]], scheduler: Any, workers: int | None,
     from distributed import as_completed
     from tqdm.auto import tqdm
 
-    from aeproc.campaign.engine import _client
+    from aeproc.campaign._cluster import client_of
 
     show = bool(progress) and sys.stderr is not None
-    with _client(scheduler, workers) as client, \
+    with client_of(scheduler, workers) as client, \
             tqdm(total=len(todo), desc=desc, unit="run", disable=not show) as bar:
         futures = {client.submit(run_one, s, key=f"aeproc-ensemble-{s['key'][:24]}",
                                  pure=False): s for s in todo}

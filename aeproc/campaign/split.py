@@ -411,13 +411,13 @@ def detect_split(source: Any, settings: Detection | None = None, *, scheduler: A
         The catalog ``detect(source, settings, ...)`` gives, bit for bit, with its ``attrs``;
         ``attrs["split"]`` is not added (the frame is the serial one).
     """
-    from aeproc.campaign.engine import _check_cluster_options, _client
+    from aeproc.campaign._cluster import check_cluster_options, client_of
     from aeproc.detection.catalog import group_events
     from aeproc.detection.hits import check_fs
     from aeproc.detection.noise import trace_threshold
 
     s, block_s = _check(settings, block_s)
-    _check_cluster_options(scheduler, workers)
+    check_cluster_options(scheduler, workers)
     path = str(source) if isinstance(source, str | os.PathLike) else None
     tr = _one_trace(source, roles)
     fs = check_fs(tr.stats.sampling_rate)
@@ -454,7 +454,7 @@ def detect_split(source: Any, settings: Detection | None = None, *, scheduler: A
                              path=path, trace_id=tr.id, header=header, settings=s,
                              threshold=tt, roles=tuple(roles) if roles is not None else None,
                              rate=displacement_rate_m_per_s, inputs=inputs))
-    with _client(scheduler, workers) as client:
+    with client_of(scheduler, workers) as client:
         futures = []
         for b in blocks:
             data = None if path else client.scatter(np.asarray(tr.data[b.pre:b.hi]))
