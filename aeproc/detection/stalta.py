@@ -174,8 +174,9 @@ def kernel_spec(settings: Detection, *, fs: float) -> StaLtaSpec:
 class StaLtaState:
     """The state of a compiled pass before sample :attr:`sample` of a record.
 
-    A pass started from it (:func:`onsets` ``start=``) on the samples from :attr:`sample`
-    continues the whole record's pass exactly. The classic method also needs the ``nlta``
+    A pass started from it (:func:`onsets` inside :func:`resume`, or :func:`kernel_blocks`
+    ``start=``) on the samples from :attr:`sample` continues the whole record's pass
+    exactly. The classic method also needs the ``nlta``
     samples before :attr:`sample` (:attr:`previous`): they are samples of the record, not
     held by :func:`onsets_and_states` (hundreds of kB each); give them with
     :meth:`with_previous`.
@@ -410,8 +411,9 @@ def onsets_and_states(x: Any, spec: StaLtaSpec, at: Sequence[int], *,
     >>> x = np.random.default_rng(1).normal(size=20000); x[12000:12300] *= 20
     >>> spec = StaLtaSpec.checked("frozen", 20, 1000, (4.0, 1.5))
     >>> on, off, states = onsets_and_states(x, spec, [11900])
-    >>> on2, off2 = onsets(x[11900:], nsta=20, nlta=1000, levels=(4.0, 1.5),
-    ...                    method="frozen", start=states[11900])
+    >>> with resume(states[11900]):
+    ...     on2, off2 = onsets(x[11900:], nsta=20, nlta=1000, levels=(4.0, 1.5),
+    ...                        method="frozen")
     >>> on.tolist(), (on2 + 11900).tolist(), bool(off[0] == off2[0] + 11900)
     ([12000], [12000], True)
     """
@@ -595,7 +597,6 @@ def onsets(
     warmup_lta: float = DEFAULT_WARMUP_LTA,
     progress: bool = False,
     name: str = "x",
-    start: StaLtaState | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """STA/LTA trigger on and off samples of a record, in one pass and bounded memory.
 
@@ -615,11 +616,12 @@ def onsets(
         after the last sample with ``cf >= thr_off`` (``0 < thr_off ≤ thr_on``).
     max_len : int or None
         Maximum trigger length in samples (ObsPy's ``max_len``).
-    start : StaLtaState, optional
-        ``x`` is a longer record's samples from ``start.sample``: continue that record's
-        pass from its state there (:func:`onsets_and_states`); the result is the whole
-        record's triggers that switch on in ``x``, indices into ``x``. Inside
-        :func:`resume`, the state it was given.
+
+    Inside :func:`resume` (``with resume(state): onsets(x[state.sample:], ...)``), ``x`` is
+    a longer record's samples from ``state.sample``: the pass continues that record's pass
+    from its state there (:func:`onsets_and_states`), and the result is the whole record's
+    triggers that switch on in ``x``, indices into ``x``. The lower-level
+    :func:`kernel_blocks` takes the state as ``start=``.
 
     Returns
     -------
@@ -639,8 +641,7 @@ def onsets(
     nsta, nlta = check_stalta(nsta, nlta, "recursive" if method == "frozen" else method)
     if not (math.isfinite(warmup_lta) and warmup_lta >= 0):
         raise AeprocError(f"warmup_lta must be finite and ≥ 0, got {warmup_lta!r}")
-    if start is None:
-        start = _resumed()
+    start = _resumed()
     spec = StaLtaSpec(method, nsta, nlta, levels, max_len)
     picks = [p for _, _, p in kernel_blocks(x, spec, chunk_samples=chunk_samples,
                                             progress=progress, name=name, store=False,

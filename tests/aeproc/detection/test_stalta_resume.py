@@ -58,6 +58,12 @@ def _whole(x: np.ndarray, spec: StaLtaSpec) -> tuple[np.ndarray, np.ndarray, np.
     return cf, on, off
 
 
+def _onsets_from(state, x, **kw):
+    """onsets(x, **kw) continued from ``state`` (the way detect_split hands it in)."""
+    with resume(state):
+        return onsets(x, **kw)
+
+
 @settings(max_examples=40, deadline=None)
 @given(method=st.sampled_from(["recursive", "classic", "frozen"]),
        max_len=st.sampled_from([None, 150]),
@@ -77,8 +83,9 @@ def test_resumed_pass_equals_the_whole_record(method, max_len, seed, at, chunk):
                                                               start=start, chunk_samples=333)]
                              or [np.empty(0)])
         assert np.array_equal(got, cf[a:])  # the function from a, bit for bit
-        ron, roff = onsets(x[a:], nsta=NSTA, nlta=NLTA, levels=(4.0, 1.5), method=method,
-                           max_len=max_len, start=start, chunk_samples=chunk)
+        with resume(start):
+            ron, roff = onsets(x[a:], nsta=NSTA, nlta=NLTA, levels=(4.0, 1.5), method=method,
+                               max_len=max_len, chunk_samples=chunk)
         keep = on >= a  # triggers switched on before a belong to the samples before
         assert np.array_equal(ron + a, on[keep])
         # off too (a trigger still open at the end closes at the same last sample)
@@ -100,8 +107,8 @@ def test_resuming_inside_the_warm_up_and_inside_a_trigger(method):
     _, _, states = onsets_and_states(x, spec, at, chunk_samples=512)
     for a in at:
         start = _resumed(x, states[a])
-        ron, roff = onsets(x[a:], nsta=NSTA, nlta=NLTA, levels=(4.0, 1.5), method=method,
-                           start=start)
+        with resume(start):
+            ron, roff = onsets(x[a:], nsta=NSTA, nlta=NLTA, levels=(4.0, 1.5), method=method)
         keep = on >= a
         assert np.array_equal(ron + a, on[keep]), a
         assert np.array_equal(roff + a, off[keep]), a
@@ -117,8 +124,8 @@ def test_the_state_at_the_record_end_and_a_fresh_state():
     assert states[N].sample == N
     assert states[0].sample == 0
     assert states[0].record_samples == N
-    on, off = onsets(x, nsta=NSTA, nlta=NLTA, levels=(4.0, 1.5), method="frozen",
-                     start=states[0])
+    with resume(states[0]):
+        on, off = onsets(x, nsta=NSTA, nlta=NLTA, levels=(4.0, 1.5), method="frozen")
     ref = onsets(x, nsta=NSTA, nlta=NLTA, levels=(4.0, 1.5), method="frozen")
     assert np.array_equal(on, ref[0])
     assert np.array_equal(off, ref[1])
@@ -185,7 +192,7 @@ def test_a_state_of_another_pass_is_refused(change, match):
     _, _, states = onsets_and_states(x, _spec("recursive"), [700])
     kw = {"nsta": NSTA, "nlta": NLTA, "levels": (4.0, 1.5), **change}
     with pytest.raises(AeprocError, match=match):
-        onsets(x[700:], **kw, start=states[700])
+        _onsets_from(states[700], x[700:], **kw)
 
 
 def test_state_checks_one_line():
@@ -193,11 +200,11 @@ def test_state_checks_one_line():
     _, _, states = onsets_and_states(x, _spec("classic"), [700])
     kw = {"nsta": NSTA, "nlta": NLTA, "levels": (4.0, 1.5), "method": "classic"}
     cases = [
-        (lambda: onsets(x[700:], **kw, start=states[700]), "needs the 400 samples before it"),
+        (lambda: _onsets_from(states[700], x[700:], **kw), "needs the 400 samples before it"),
         (lambda: states[700].with_previous(x[:10]), r"400 samples \(record\[300:700\]\)"),
-        (lambda: onsets(np.r_[x, x], **kw, start=_resumed(x, states[700])),
+        (lambda: _onsets_from(_resumed(x, states[700]), np.r_[x, x], **kw),
          "cannot continue over"),
-        (lambda: onsets(x, **kw, start="state"), "start must be an aeproc"),
+        (lambda: _onsets_from("state", x, **kw), "start must be an aeproc"),
         (lambda: onsets_and_states(x, _spec("classic"), [N + 1]), r"at must lie in \[0, "),
         (lambda: StaLtaSpec.checked("fast", NSTA, NLTA, (4.0, 1.5)), "Unknown STA/LTA"),
         (lambda: StaLtaSpec.checked("frozen", NSTA, NLTA, (4.0, 1.5), 0), "max_len must be"),
