@@ -160,9 +160,16 @@ class PowerLawFit:
         return np.where(x >= self.xmin, p, np.nan)
 
 
-def _alpha_ks(xs: np.ndarray, cand: np.ndarray, *, chunk: int = 64) -> tuple[np.ndarray, ...]:
-    """α̂ and KS distance for tails starting at sorted indices ``cand`` of sorted ``xs``."""
+def _alpha_ks(xs: np.ndarray, cand: np.ndarray, *, chunk: int = 64,
+              max_elements: int = 1 << 22) -> tuple[np.ndarray, ...]:
+    """α̂ and KS distance for tails starting at sorted indices ``cand`` of sorted ``xs``.
+
+    At most ``max_elements`` candidate × sample elements are computed at once (~200 MB of
+    temporaries whatever the catalog's size); each candidate's row is independent and its
+    maximum exact, so the result does not depend on ``chunk`` or ``max_elements``.
+    """
     n = xs.size
+    chunk = max(1, min(int(chunk), int(max_elements) // max(n, 1)))
     lx = np.log(xs)
     suffix = np.r_[np.cumsum(lx[::-1])[::-1], 0.0]
     m = n - cand

@@ -296,3 +296,18 @@ def test_bootstrap_progress_ticks_once_per_sample_and_changes_nothing():
         ctx = fit_power_law(x, min_tail=20, n_boot=25, rng=np.random.default_rng(9))
     assert from_context == [1] * 25
     assert given == plain == ctx  # frozen dataclasses: every field equal, p-value included
+
+
+def test_the_xmin_scan_does_not_depend_on_its_memory_bound():
+    # _alpha_ks computes the candidates' KS distances in chunks bounded by max_elements
+    # (so a 10^6-hit catalog does not hold 64 x 10^6 temporaries); each candidate's row is
+    # independent and max() exact: every bound gives the same bits, down to one row at once
+    from aeproc.analysis.stats import _alpha_ks
+
+    xs = np.sort(np.random.default_rng(7).pareto(1.5, 3000) + 1.0)
+    cand = np.arange(0, 2950, 3)
+    ref = _alpha_ks(xs, cand)
+    for bound in (1, xs.size, 7 * xs.size + 5, 1 << 30):
+        got = _alpha_ks(xs, cand, max_elements=bound)
+        assert np.array_equal(got[0], ref[0])
+        assert np.array_equal(got[1], ref[1])
