@@ -513,17 +513,20 @@ def _stats(res: Results, cfg: Statistics, *, rng: np.random.Generator) -> None:
             continue
         with _step(res, key):
             res.stats[role] = energy_statistics(cat["signal_strength_Vs"].to_numpy(float),
-                                                n_boot=cfg.gof_boot, rng=rng)
+                                                n_boot=cfg.gof_boot, rng=rng,
+                                                xmin_candidates=cfg.xmin_candidates)
 
 
 def energy_statistics(energies_Vs: np.ndarray, *, min_tail: int = 50, n_boot: int = 0,
-                      rng: np.random.Generator | None = None) -> dict[str, Any]:
+                      rng: np.random.Generator | None = None,
+                      xmin_candidates: int | None = None) -> dict[str, Any]:
     """Power-law fit of event energies (:func:`aeproc.analysis.stats.fit_power_law`), for the
     report.
 
     ``x_min`` is chosen by the KS distance with at least ``min(min_tail, n // 2)`` events in
     the tail (so small catalogs still get a fit, with a larger standard error); ``n_boot``
-    bootstrap refits (with ``rng``) give the goodness-of-fit p-value.
+    bootstrap refits (with ``rng``) give the goodness-of-fit p-value; ``xmin_candidates``
+    as for :func:`~aeproc.analysis.stats.fit_power_law` (None: the exact scan).
 
     Returns
     -------
@@ -538,7 +541,7 @@ def energy_statistics(energies_Vs: np.ndarray, *, min_tail: int = 50, n_boot: in
     if x.size < 10:
         raise AeprocError(f"{x.size} positive energies: need ≥ 10 for a power-law fit")
     fit = stats.fit_power_law(x, min_tail=max(5, min(min_tail, x.size // 2)), n_boot=n_boot,
-                              rng=rng)
+                              rng=rng, xmin_candidates=xmin_candidates)
     return {"n": int(x.size), "alpha": fit.alpha, "alpha_se": fit.alpha_se, "xmin": fit.xmin,
             "n_tail": fit.n_tail, "ks_D": fit.ks_D, "p_value": fit.p_value, "fit": fit}
 

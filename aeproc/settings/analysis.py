@@ -27,6 +27,7 @@ TOML layout (every key optional)::
 
     [statistics]                    # Statistics
     gof_boot = 200
+    xmin_candidates = 400           # omit for the exact x_min scan (the default)
 """
 
 from __future__ import annotations
@@ -196,13 +197,25 @@ class Statistics(Settings):
     gof_boot : int
         Bootstrap refits of the power-law goodness-of-fit p-value (its standard error is
         about √(p(1−p)/gof_boot), ±0.035 at 200; 0 skips it).
+    xmin_candidates : int or None
+        x_min values the power-law fit tries first (≥ 3, evenly spaced in rank among the
+        tail starts; then every start between the best one's neighbours): None (default)
+        tries every one, exactly as Clauset et al.; the cost of that scan
+        grows as n² (1.4 s per fit at 16 000 energies, minutes at 10⁵, hours at 10⁶, and
+        each of the ``gof_boot`` refits repeats it). A few hundred candidates gave the same
+        α and x_min in docs/performance.md's table at n ≥ 4000 (24× faster at 16 000).
     """
 
     gof_boot: int = 200
+    xmin_candidates: int | None = None
 
     HELP: ClassVar[dict[str, str]] = {
         "gof_boot": "bootstrap refits of the power-law goodness-of-fit p-value (0 skips)",
+        "xmin_candidates": "x_min values the power-law fit tries (default: every one, "
+                           "cost ~n²; a few hundred for catalogs of 10⁵ hits and more)",
     }
 
     def __post_init__(self) -> None:
         set_field(self, "gof_boot", positive_int("gof_boot", self.gof_boot, minimum=0))
+        set_field(self, "xmin_candidates", optional(positive_int, "xmin_candidates",
+                                                    self.xmin_candidates, minimum=3))

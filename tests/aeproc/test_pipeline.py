@@ -107,6 +107,25 @@ def test_rms_envelope_matches_a_naive_loop(rng):
     assert env.stats.starttime.ns == 4_500_000
 
 
+def test_energy_statistics_passes_xmin_candidates_to_the_fit(monkeypatch):
+    # The report's statistics step uses the settings' xmin_candidates: its fit must be the
+    # library fit with that many candidates (exact equality: the same computation), and the
+    # value must reach fit_power_law (a spy records the keyword of every call).
+    from aeproc.analysis import stats
+    from aeproc.pipeline import energy_statistics
+
+    rng = np.random.default_rng(5)
+    x = np.r_[rng.uniform(0.2, 1.0, 600), 1 + rng.pareto(1.5, 600)]  # body + power law
+    seen, fit = [], stats.fit_power_law
+    monkeypatch.setattr(stats, "fit_power_law",
+                        lambda *a, **kw: seen.append(kw["xmin_candidates"]) or fit(*a, **kw))
+    for k in (None, 3, 40):
+        got = energy_statistics(x, xmin_candidates=k)
+        ref = fit(x, min_tail=50, xmin_candidates=k)
+        assert (got["alpha"], got["xmin"], got["n_tail"]) == (ref.alpha, ref.xmin, ref.n_tail)
+    assert seen == [None, 3, 40]
+
+
 def test_energy_statistics_bootstrap_p_value_is_set_by_gof_boot():
     # The goodness-of-fit p-value is the fraction of bootstrap refits whose KS distance
     # reaches the data's: with gof_boot = 40 it must be a multiple of 1/40; with 0, NaN.

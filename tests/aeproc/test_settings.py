@@ -42,6 +42,7 @@ CHANGED = {
     "align": "displacement", "before": 4e-6, "after": 2e-6, "bins": 20,
     "precursor_window": (-1e-6, 0.0), "rms_window_s": 1e-4, "n_boot": 200, "n_null": 100,
     "null_exclusion": 1e-7, "coincidence_tolerance_m": 1e-5, "gof_boot": 50,
+    "xmin_candidates": 300,
 }
 
 
@@ -113,6 +114,7 @@ def test_bad_detection_values_are_named(kw, match):
         (dict(bins=0), r"bins must be an integer ≥ 1"),
         (dict(precursor_window=(0.0, -1.0)), r"precursor_window needs lo < hi"),
         (dict(gof_boot=True), r"gof_boot must be an integer ≥ 0, got True"),
+        (dict(xmin_candidates=2), r"xmin_candidates must be an integer ≥ 3, got 2"),
         (dict(align="space"), r"Unknown align 'space'"),
         (dict(spectrum_window_s=0), r"spectrum_window_s must be finite and > 0 s"),
         (dict(foo=1), r"unknown processing option 'foo'; allowed: .*min_drop_Pa"),
