@@ -31,7 +31,7 @@ from aeproc.detection.hits import (
     threshold_hits,
 )
 from aeproc.detection.noise import TRACK_MAX_BLOCKS, TraceThreshold, noise_track, trace_threshold
-from aeproc.detection.stalta import onsets
+from aeproc.detection.stalta import kernel_spec, onsets
 from aeproc.detection.tails import tail_energies
 from aeproc.settings.detection import DEFAULT_THRESHOLD_SIGMA, Detection
 
@@ -282,24 +282,11 @@ def _windows(x: np.ndarray, *, fs: float, s: Detection, threshold_V: float | Non
         return threshold_hits(x, s.hits.with_options(threshold_V=threshold_V), fs=fs,
                               chunk_samples=chunk_samples, progress=progress, name=name,
                               threshold_track=threshold_track)
-    st = s.stalta
-    nsta = seconds_to_samples("sta_s", st.resolved("sta_s"), fs, minimum=1)
-    nlta = seconds_to_samples("lta_s", st.resolved("lta_s"), fs, minimum=1)
+    spec = kernel_spec(s, fs=fs)  # the pass detect_split's pre-pass runs too
     n_pre = seconds_to_samples("pretrigger_s", s.hits.pretrigger_s, fs)
-    max_len = seconds_to_samples("max_len_s", st.max_len_s, fs, minimum=1)
-    on, off = onsets(
-        x,
-        nsta=nsta,
-        nlta=nlta,
-        levels=(st.resolved("thr_on"), st.resolved("thr_off")),
-        method=("classic" if s.method == "classic_stalta" else
-                "frozen" if st.freeze_lta else "recursive"),
-        max_len=max_len,
-        chunk_samples=chunk_samples,
-        warmup_lta=st.warmup_lta,
-        progress=progress,
-        name=name,
-    )
+    on, off = onsets(x, nsta=spec.nsta, nlta=spec.nlta, levels=spec.levels,
+                     method=spec.method, max_len=spec.max_len, chunk_samples=chunk_samples,
+                     warmup_lta=s.stalta.warmup_lta, progress=progress, name=name)
     off = np.minimum(off, len(x) - 1)
     peak = find_peaks(x, on, off)
     return HitWindows(start=np.maximum(on - n_pre, 0), trigger=on, peak=peak, end=off)

@@ -243,21 +243,14 @@ def _superblocks(run: _Run, p: _SegPlan) -> Iterator[tuple[bool, HitWindows]]:
 
 def _stalta_steps(run: _Run, p: _SegPlan) -> Iterator[tuple[int, HitWindows]]:
     """The STA/LTA triggers closed in each block (``detector._windows``, block by block)."""
-    from aeproc.detection.stalta import _blocks, check_on_off, check_stalta
+    from aeproc.detection.stalta import kernel_blocks, kernel_spec
 
-    s, x, fs, st = run.s, p.seg.data, p.fs, run.s.stalta
-    method = ("classic" if s.method == "classic_stalta" else
-              "frozen" if st.freeze_lta else "recursive")
-    nsta = seconds_to_samples("sta_s", st.resolved("sta_s"), fs, minimum=1)
-    nlta = seconds_to_samples("lta_s", st.resolved("lta_s"), fs, minimum=1)
+    s, x, fs = run.s, p.seg.data, p.fs
+    spec = kernel_spec(s, fs=fs)
     n_pre = seconds_to_samples("pretrigger_s", s.hits.pretrigger_s, fs)
-    max_len = seconds_to_samples("max_len_s", st.max_len_s, fs, minimum=1)
-    levels = check_on_off(st.resolved("thr_on"), st.resolved("thr_off"))
-    nsta, nlta = check_stalta(nsta, nlta, "recursive" if method == "frozen" else method)
     n = len(x)
-    for lo, _, picks in _blocks(x, method, nsta=nsta, nlta=nlta, levels=levels,
-                                max_len=max_len, chunk_samples=run.chunk_samples,
-                                progress=run.progress, name=p.name, store=False):
+    for lo, _, picks in kernel_blocks(x, spec, chunk_samples=run.chunk_samples,
+                                      progress=run.progress, name=p.name, store=False):
         on = picks[:, 0].copy()
         off = np.minimum(picks[:, 1], n - 1)
         w = HitWindows(start=np.maximum(on - n_pre, 0), trigger=on, peak=find_peaks(x, on, off),

@@ -387,15 +387,6 @@ def _local(picks: np.ndarray, offset: int) -> np.ndarray:
     return p[p[:, 0] >= 0]
 
 
-def _blocks(x: Any, method: str, *, nsta: int, nlta: int, levels: tuple[float, float],
-            max_len: int | None, chunk_samples: int | None, progress: bool, name: str,
-            store: bool) -> Iterator[tuple[int, np.ndarray, np.ndarray]]:
-    """:func:`kernel_blocks` with the spec's fields (kept for callers that name them)."""
-    yield from kernel_blocks(x, StaLtaSpec(method, nsta, nlta, levels, max_len),
-                             chunk_samples=chunk_samples, progress=progress, name=name,
-                             store=store)
-
-
 def onsets_and_states(x: Any, spec: StaLtaSpec, at: Sequence[int], *,
                       chunk_samples: int | None = DEFAULT_CHUNK_SAMPLES,
                       progress: bool = False, name: str = "x"
