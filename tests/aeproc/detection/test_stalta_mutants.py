@@ -423,3 +423,157 @@ def test_flat_start_longer_than_a_block_names_the_first_undefined_sample(method,
     x = np.concatenate([np.zeros(3000), _noise(2000, seed=1)])
     with pytest.raises(AeprocError, match=rf"^STA/LTA of x is undefined from sample {first}:"):
         characteristic(x, nsta=10, nlta=100, method=method, chunk_samples=chunk)
+
+
+# --- second run (2026-12-25, the resumable pass): gaps it found ----------------------
+# Exact comparisons only (tolerance 0): integer specs, sample indices, dtypes, the
+# progress bar's block sizes (the blocks the docstrings define) and whole messages.
+
+
+def _pass_spec(method="recursive", max_len=None):
+    return stalta.StaLtaSpec.checked(method, 5, 50, (4.0, 1.5), max_len)
+
+
+def test_spec_unknown_method_message_lists_the_three_choices():
+    msg = "Unknown STA/LTA method 'fast', must be one of: recursive, classic, frozen"
+    with pytest.raises(AeprocError, match=_full(msg)):
+        stalta.StaLtaSpec.checked("fast", 5, 50, (4.0, 1.5))
+
+
+def test_kernel_spec_windows_of_one_sample_and_their_messages():
+    from aeproc.settings import Detection
+
+    fs = 1e6
+    s = Detection().with_options(method="recursive_stalta", sta_s=1 / fs, lta_s=2 / fs,
+                                 max_len_s=1 / fs, thr_on=5.0, thr_off=2.0)
+    # one sample is allowed for every window (round(1e-6 s · 1 MHz) = 1)
+    assert stalta.kernel_spec(s, fs=fs) == stalta.StaLtaSpec("frozen", 1, 2, (5.0, 2.0), 1)
+    for key in ("sta_s", "lta_s", "max_len_s"):
+        v = 0.4 / fs  # 0.4 samples: rounds to 0, below the minimum of 1 sample
+        msg = (f"{key}={v!r} s is 0.4 samples at fs=1e+06 Hz; it must round to at least 1 "
+               "sample(s)")
+        with pytest.raises(AeprocError, match=_full(msg)):
+            stalta.kernel_spec(s.with_options(**{key: v}), fs=fs)
+    msg = ("kernel_spec: method = 'threshold' has no STA/LTA pass; use 'recursive_stalta' or "
+           "'classic_stalta'")
+    with pytest.raises(AeprocError, match=_full(msg)):
+        stalta.kernel_spec(Detection(), fs=fs)
+
+
+@pytest.mark.parametrize("method", ["recursive", "classic", "frozen"])
+def test_states_carry_the_spec_they_were_given(method):
+    # the state's spec is the pass's own: nsta and max_len included (a state of a pass
+    # with another nsta or max_len is refused)
+    x = _noise(3000, seed=13)
+    x[1500:1700] *= 20
+    spec = stalta.StaLtaSpec.checked(method, 7, 60, (4.0, 1.5), 40)
+    _, _, states = stalta.onsets_and_states(x, spec, [1000])
+    assert states[1000].spec == spec
+    start = states[1000]
+    lo, hi = start.previous
+    start = start.with_previous(x[lo:hi])
+    for kw in ({"nsta": 6, "max_len": 40}, {"nsta": 7, "max_len": 41}, {"nsta": 7}):
+        with pytest.raises(AeprocError, match=r"^start: the state is of the pass "), \
+                stalta.resume(start):
+            onsets(x[1000:], nlta=60, levels=(4.0, 1.5), method=method, **kw)
+
+
+def test_onsets_and_states_without_a_trigger_gives_int64():
+    on, off, _ = stalta.onsets_and_states(_noise(1000), _pass_spec(), [500])
+    assert on.dtype == off.dtype == np.int64
+    assert on.shape == off.shape == (0,)
+
+
+def test_start_messages_whole():
+    x = _noise(2000, seed=14)
+    msg = "start must be an aeproc.detection.stalta.StaLtaState, got str"
+    with pytest.raises(AeprocError, match=_full(msg)):
+        list(stalta.kernel_blocks(x, _pass_spec(), start="state"))
+    _, _, states = stalta.onsets_and_states(x, _pass_spec("classic"), [700])
+    msg = ("start: the classic state at sample 700 needs the 50 samples before it; add them "
+           "with StaLtaState.with_previous(record[lo:hi]), (lo, hi) = .previous")
+    with pytest.raises(AeprocError, match=_full(msg)), stalta.resume(states[700]):
+        onsets(x[700:], nsta=5, nlta=50, levels=(4.0, 1.5), method="classic")
+
+
+def test_resume_twice_message_whole():
+    x = _noise(2000, seed=15)
+    _, _, states = stalta.onsets_and_states(x, _pass_spec(), [500])
+    msg = ("resume: the STA/LTA state was used by an earlier onsets call; a state continues "
+           "one pass (one gap-free trace per resume)")
+    with stalta.resume(states[500]):
+        onsets(x[500:], nsta=5, nlta=50, levels=(4.0, 1.5))
+        with pytest.raises(AeprocError, match=_full(msg)):
+            onsets(x[500:], nsta=5, nlta=50, levels=(4.0, 1.5))
+
+
+@pytest.mark.parametrize(("at", "got"), [([-1], -1), ([-2, 5], -2), ([0, 1001], 1001),
+                                         ([1001], 1001)])
+def test_onsets_and_states_names_the_sample_out_of_range(at, got):
+    msg = f"onsets_and_states: at must lie in [0, 1000] (the samples of x), got {got}"
+    with pytest.raises(AeprocError, match=_full(msg)):
+        stalta.onsets_and_states(_noise(1000), _pass_spec(), at)
+
+
+def test_onsets_and_states_names_the_record_and_reads_every_block_at_its_place():
+    x = _noise(1000, seed=16)
+    for kw, nm in (({}, "x"), ({"name": "ch5"}, "ch5")):
+        msg = f"{nm} must be 1-D, got shape (2, 500)"
+        with pytest.raises(AeprocError, match=_full(msg)):
+            stalta.onsets_and_states(x.reshape(2, 500), _pass_spec(), [0], **kw)
+        y = x.copy()
+        y[0] = np.nan  # sample 0 (the recursion skips it: only the block-0 scan finds it)
+        with pytest.raises(AeprocError, match=_full(
+                f"{nm} holds a non-finite sample at index 0: nan; samples must be finite "
+                "(remove or mask them)")):
+            stalta.onsets_and_states(y, _pass_spec(), [300], chunk_samples=400, **kw)
+        y = x.copy()
+        y[650] = np.inf  # in the third block (edges 0, 300, 400, 800): index on the record
+        with pytest.raises(AeprocError, match=_full(
+                f"{nm} holds a non-finite sample at index 650: inf; samples must be finite "
+                "(remove or mask them)")):
+            stalta.onsets_and_states(y, _pass_spec(), [300], chunk_samples=400, **kw)
+        m = np.ma.MaskedArray(x, mask=np.zeros(1000, dtype=bool))
+        m.mask[650] = True
+        with pytest.raises(AeprocError, match=rf"^{nm} has masked \(gap\) samples, first at "
+                                              r"sample 650; split it at its gaps first"):
+            stalta.onsets_and_states(m, _pass_spec(), [300], chunk_samples=400, **kw)
+
+
+def test_progress_of_the_resumable_passes_and_their_blocks(monkeypatch):
+    # the bar of onsets_and_states counts every sample once, in its blocks (cut at the
+    # chunk edges 0, 400, 800 and at the state samples 300); onsets / iter_frozen pass
+    # their chunk_samples on (the bar sees their blocks); kernel_blocks' defaults: no bar
+    seen = []
+
+    class Bar:
+        def __init__(self, total, *, progress, desc):
+            seen.append(("open", total, progress, desc))
+
+        def update(self, k):
+            seen.append(("update", k))
+
+        def close(self):
+            seen.append(("close",))
+
+    monkeypatch.setattr(stalta, "progress_bar", Bar)
+    x = _noise(1000, seed=17)
+    stalta.onsets_and_states(x, _pass_spec(), [300], chunk_samples=400)
+    assert seen == [("open", 1000, False, "recursive STA/LTA x"), ("update", 300),
+                    ("update", 100), ("update", 400), ("update", 200), ("close",)]
+    seen.clear()
+    stalta.onsets_and_states(x, _pass_spec(), [], chunk_samples=400, progress=True, name="c")
+    assert seen[0] == ("open", 1000, True, "recursive STA/LTA c")
+    seen.clear()
+    onsets(x, nsta=5, nlta=50, levels=(4.0, 1.5), chunk_samples=400)
+    assert [s[1] for s in seen if s[0] == "update"] == [400, 400, 200]
+    seen.clear()
+    blocks = list(iter_frozen_characteristic(x, nsta=5, nlta=50, levels=(4.0, 1.5),
+                                             chunk_samples=400))
+    assert [lo for lo, _ in blocks] == [0, 400, 800]
+    seen.clear()
+    out = list(stalta.kernel_blocks(x, _pass_spec()))
+    assert seen[0] == ("open", 1000, False, "recursive STA/LTA x")
+    assert [len(cf) for _, cf, _ in out] == [0, 0]  # store=False: no function kept
+    with pytest.raises(AeprocError, match=_full("x must be 1-D, got shape (2, 500)")):
+        list(stalta.kernel_blocks(x.reshape(2, 500), _pass_spec()))
