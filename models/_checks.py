@@ -66,8 +66,10 @@ def positive_int(name: str, value: Any, *, minimum: int = 1) -> int:
 def in_range(name: str, value: Any, lo: float, hi: float, *, closed: str = "both") -> float:
     """Return ``value`` as a float, or raise if it lies outside [lo, hi].
 
-    ``closed`` is one of ``"both"``, ``"left"``, ``"right"``, ``"neither"``.
+    ``closed`` is one of ``"both"``, ``"left"``, ``"right"``, ``"neither"`` (any other word
+    is a programming error: ``ValueError`` naming the four).
     """
+    choice("closed", closed, ("both", "left", "right", "neither"))
     v = float(value)
     left_ok = v >= lo if closed in ("both", "left") else v > lo
     right_ok = v <= hi if closed in ("both", "right") else v < hi
