@@ -345,7 +345,10 @@ def _direct(structure, w: np.ndarray, force: np.ndarray, o: int | None) -> np.nd
                       for s in range(0, w.size, 64)]
             return (np.concatenate(blocks) if blocks else np.empty((0, n), complex))[:, sel]
         C = sp.csc_matrix(structure.C)
-        return np.array([spsolve((K - wk**2 * M + 1j * wk * C).tocsc(), e)[sel] for wk in w])
+        out = np.empty((w.size, n), dtype=complex)  # (0, n) when no frequency is asked
+        for k, wk in enumerate(w):
+            out[k] = spsolve((K - wk**2 * M + 1j * wk * C).tocsc(), e)
+        return out[:, sel]
     K, C, mv = structure.K, structure.C, structure.mass_vector
     out = np.empty((w.size, n), dtype=complex)
     chunk = max(1, min(_DIRECT_CHUNK, 2**24 // (n * n)))  # ≤ 256 MiB of matrices per batch

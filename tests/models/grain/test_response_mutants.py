@@ -505,3 +505,179 @@ def test_half_sine_response_spectrum_is_the_frf_times_the_pulse_spectrum():
             half_sine_spectrum(f, duration_s=20e-6, peak_force_N=2.0)
         # 1e-13: the same product
         np.testing.assert_allclose(Y, ref, rtol=1e-13, atol=1e-13 * np.max(np.abs(ref)))
+
+
+# -- second pass (frf and its helpers: _scale, _force_vector, _check_finite_at, _dof) ----
+def _dense_receptance(s, f_Hz, force):
+    """(K − ω²M + iωC)⁻¹ f by numpy's dense solve, one frequency at a time (reference)."""
+    return np.array([np.linalg.solve(s.K - (2 * np.pi * fk) ** 2 * s.M
+                                     + 2j * np.pi * fk * s.C, force) for fk in f_Hz])
+
+
+@pytest.mark.parametrize("method", ["modal", "direct"])
+def test_every_kind_is_the_dense_receptance_times_its_power_of_i_omega(method):
+    # mobility = iω · receptance, accelerance = −ω² · receptance (x = X e^{iωt}); the
+    # receptance itself from a dense solve, not from frf, so a wrong factor in _scale for
+    # one kind cannot cancel against the same factor in the reference
+    f = np.array([0.0, 3e3, 2e4, 7e4])
+    w = 2 * np.pi * f
+    i, o = ZIG.dof(*IN), ZIG.dof(*OUT)
+    force = np.zeros(ZIG.n_dof)
+    force[i] = 1.0
+    X = _dense_receptance(ZIG, f, force)
+    d = np.array([0.3, -0.5, 0.8])
+    fv = np.zeros(ZIG.n_dof)
+    fv[[ZIG.dof(3, a) for a in "xyz"]] = d
+    XV = _dense_receptance(ZIG, f, fv)
+    for kind, p in (("receptance", 1.0), ("mobility", 1j * w), ("accelerance", -(w**2))):
+        one = frf(ZIG, f, input_dof=IN, output_dof=OUT, kind=kind, method=method)
+        every = frf(ZIG, f, input_dof=(3, d), output_dof=None, kind=kind, method=method)
+        ref, refv = p * X[:, o], (p * XV.T).T if np.ndim(p) else p * XV
+        # 1e-9 of the peak: modal sum or batched solve vs numpy's solve, cond(Z) ≲ 1e4
+        assert np.max(np.abs(one - ref)) <= 1e-9 * np.max(np.abs(ref)), kind
+        assert np.max(np.abs(every - refv)) <= 1e-9 * np.max(np.abs(refv)), kind
+
+
+def test_an_integer_input_dof_drives_that_dof_in_the_direct_solve():
+    # the direct path builds the force vector with _force_vector: an int DOF is a unit force
+    f = np.array([0.0, 2e4])
+    i = ZIG.dof(*IN)
+    force = np.zeros(ZIG.n_dof)
+    force[i] = 1.0
+    H = frf(ZIG, f, input_dof=i, output_dof=None, method="direct")
+    # 1e-10 of the peak: the same system solved in a batch and one by one
+    ref = _dense_receptance(ZIG, f, force)
+    assert np.max(np.abs(H - ref)) <= 1e-10 * np.max(np.abs(ref))
+
+
+def test_a_non_finite_direction_is_named():
+    _raises("input_dof direction holds a non-finite value at flat index 1", frf, ZIG, [1e3],
+            input_dof=(3, [0.0, np.nan, 1.0]), output_dof=None)
+
+
+def test_infinite_response_messages_in_full():
+    from models.grain.structures import ModalDamping
+
+    s = ZIG.with_damping(ModalDamping(0.0))
+    m = s.modes()
+    f2 = m.frequencies_Hz[2]
+    msg = (f"the response is infinite: mode 2 ({f2:.6g} Hz) is undamped (ζ = 0) and a "
+           "requested frequency is its resonance; add damping (e.g. ModalDamping(1e-6)) or "
+           "leave out that frequency")
+    for method in ("modal", "direct"):
+        with pytest.raises(ValueError, match="^" + re.escape(msg) + "$"):
+            frf(s, [1e3, f2], input_dof=IN, output_dof=OUT, method=method)
+    free = force_chain(6, contact_force_N=0.1, tangential="none")
+    with pytest.raises(ValueError, match=r"^the response is infinite: mode \d+ is a zero "
+                       r"\(rigid or mechanism\) mode and 0 Hz is requested; fix more "
+                       r"particles, give k_t > 0, or leave out 0 Hz$"):
+        frf(free, [0.0], input_dof=(2, "x"), output_dof=(2, "x"))
+
+
+def test_a_zero_mode_at_a_tiny_non_zero_frequency_is_finite():
+    # the resonance test of a zero mode is w² ≤ 1e-12 · 1e-300: any w > 0 is allowed and
+    # gives the free-mass receptance −1/(m ω²) (here at 1e-8 Hz, ω² ≈ 4e-15 (rad/s)²)
+    s = force_chain(6, contact_force_N=0.1, tangential="none")
+    m = s.masses_kg[2]
+    f = np.array([1e-8, 1e-3])
+    H = frf(s, f, input_dof=(2, "x"), output_dof=(2, "x"))
+    # 1e-9: the free mode dominates by ~1e20 at 1e-8 Hz; the elastic modes add ≲ 1e-9 at 1 mHz
+    np.testing.assert_allclose(H, -1 / (m * (2 * np.pi * f) ** 2), rtol=1e-9)
+    # an undamped elastic mode is refused within |ω² − ω_r²| ≤ 1e-12 ω_r² of its resonance
+    # (here 1e-14 off: 2e-14 ω_r²) and finite just outside (1e-9 off: 2e-9 ω_r²)
+    from models.grain.structures import ModalDamping
+
+    u = ZIG.with_damping(ModalDamping(0.0))
+    f2 = u.modes().frequencies_Hz[2]
+    assert u.modes().omega_rad_s[2] > 1e3  # so that 1e-12 ω_r² and 1e-12 ω_r³ differ widely
+    with pytest.raises(ValueError, match=r"^the response is infinite: mode 2 \("):
+        frf(u, [f2 * (1 + 1e-14)], input_dof=IN, output_dof=OUT)
+    assert np.all(np.isfinite(frf(u, [f2 * (1 + 1e-9)], input_dof=IN, output_dof=OUT)))
+
+
+def test_residual_with_every_mode_kept_adds_nothing_even_with_zero_modes():
+    # no mode is dropped, so there is no residual to add (and K need not be invertible):
+    # the result is the plain modal sum, bit for bit, for one DOF and for a vector input
+    loose = force_chain(5, contact_force_N=0.1, tangential="none")
+    f = np.array([1e3, 2e4])
+    for inp, out in (((2, "z"), (2, "z")), ((2, [0.0, 0.6, 0.8]), None)):
+        a = frf(loose, f, input_dof=inp, output_dof=out, residual=True)
+        b = frf(loose, f, input_dof=inp, output_dof=out)
+        np.testing.assert_array_equal(a, b)
+
+
+def test_direct_solve_at_the_resonance_of_a_mode_the_output_does_not_see():
+    # as test_a_mode_the_output_does_not_see_may_be_undamped_at_its_resonance, by the direct
+    # solve: its finiteness check counts a mode by φ_o (φᵀf), so the transverse resonance of
+    # the undamped straight chain is no singularity of the z output, and the solve (whose
+    # axial block is regular) gives the modal value
+    from models.grain.structures import ModalDamping
+
+    s = force_chain(5, contact_force_N=0.1, damping=ModalDamping(0.0))
+    m = s.modes()
+    o, xi = s.dof(1, "z"), s.dof(2, "x")
+    axial = np.abs(m.shapes[o]) > 1e-8
+    f = m.frequencies_Hz[(~axial) & (np.abs(m.shapes[xi]) > 1e-8)][:1]
+    kw = dict(input_dof=(2, [1.0, 0.0, 1.0]), output_dof=(1, "z"))
+    # 1e-9: dense solve vs modal sum of the axial modes (measured 4e-15)
+    np.testing.assert_allclose(frf(s, f, method="direct", **kw), frf(s, f, **kw), rtol=1e-9)
+
+
+def test_long_rayleigh_damped_chain_direct_equals_the_dense_system():
+    # > 300 DOFs with Rayleigh damping: the sparse LU of K − ω²M + iωC, against numpy's
+    # dense solve of that system (the modal-damping branch is tested in test_response.py)
+    from models.grain.structures import ModalDamping, RayleighDamping
+
+    s = force_chain(120, contact_force_N=0.1, geometry="zigzag",
+                    damping=RayleighDamping(alpha_per_s=50.0, beta_s=1e-8))
+    assert s.n_dof > 300
+    f = np.array([1e3, 2.5e4])
+    e = np.zeros(s.n_dof)
+    e[s.dof(10, "z")] = 1.0
+    H = frf(s, f, input_dof=(10, "z"), output_dof=None, method="direct")
+    one = frf(s, f, input_dof=(10, "z"), output_dof=(50, "x"), method="direct")
+    for k, fk in enumerate(f):
+        wk = 2 * np.pi * fk
+        ref = np.linalg.solve(s.K - wk**2 * s.M + 1j * wk * s.C, e)
+        # 1e-9 of the peak: two LU solves of one system (measured 1e-13)
+        assert np.max(np.abs(H[k] - ref)) <= 1e-9 * np.max(np.abs(ref))
+        assert abs(one[k] - ref[s.dof(50, "x")]) <= 1e-9 * np.max(np.abs(ref))
+    # no frequency: an empty answer of shape (0, n_dof) in both long-chain branches (the
+    # sparse-LU branch returned shape (0,) before the fix)
+    for d in (s.damping, ModalDamping(0.01)):
+        assert frf(s.with_damping(d), [], input_dof=(10, "z"), output_dof=None,
+                   method="direct").shape == (0, s.n_dof)
+
+
+def test_iterative_modal_damped_solve_converges_to_round_off():
+    # the iteration stops when a step changes x by ≤ 1e-14 of its norm (per frequency), so
+    # the answer is the dense solve's to round-off, not to the 1e-9 stall guard: at ζ = 0.3
+    # (contraction ≤ 0.6 per step) a stop at a 1e-9 step would leave ~1.5e-9
+    from models.grain.structures import ModalDamping
+
+    s = force_chain(120, contact_force_N=0.1, geometry="zigzag").with_damping(ModalDamping(0.3))
+    f = np.array([1e3, 7e4])
+    Hd = frf(s, f, input_dof=(10, "z"), output_dof=None, method="direct")
+    e = np.zeros(s.n_dof)
+    e[s.dof(10, "z")] = 1.0
+    for k, fk in enumerate(f):
+        wk = 2 * np.pi * fk
+        ref = np.linalg.solve(s.K - wk**2 * s.M + 1j * wk * s.C, e)
+        # 1e-11 of the peak: measured ≤ 2e-13 (cond(K) ~ 1e3 round-off)
+        assert np.max(np.abs(Hd[k] - ref)) <= 1e-11 * np.max(np.abs(ref)), fk
+
+
+def test_frf_keeps_the_shape_of_a_2d_frequency_array():
+    # H(f) has the shape of freqs_Hz (plus n_dof with output_dof=None), element by element
+    # the 1-D call's values (the same computation on the raveled frequencies: exact)
+    f = np.array([[0.0, 1e3], [2e4, 7e4]])
+    for method in ("modal", "direct"):
+        one = frf(ZIG, f, input_dof=IN, output_dof=OUT, method=method)
+        every = frf(ZIG, f, input_dof=(3, [0.0, 0.6, 0.8]), output_dof=None, method=method)
+        assert one.shape == (2, 2)
+        assert every.shape == (2, 2, ZIG.n_dof)
+        np.testing.assert_array_equal(
+            one.ravel(), frf(ZIG, f.ravel(), input_dof=IN, output_dof=OUT, method=method))
+        np.testing.assert_array_equal(
+            every.reshape(4, -1), frf(ZIG, f.ravel(), input_dof=(3, [0.0, 0.6, 0.8]),
+                                      output_dof=None, method=method))
