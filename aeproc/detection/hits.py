@@ -460,11 +460,19 @@ def find_peaks(
     return peak
 
 
+#: Sample types the compiled passes read as stored (native byte order; numba has no
+#: float16 or long double: such records are read into float64 arrays first).
+_COMPILED_DTYPES = frozenset(np.dtype(t) for t in (
+    np.int8, np.int16, np.int32, np.int64, np.uint8, np.uint16, np.uint32, np.uint64,
+    np.float32, np.float64))
+
+
 def compilable(x: Any) -> bool:
     """True if the compiled passes can read ``x`` directly: an unmasked NumPy array (or
-    memory map) of native-endian real numbers; other sources are read into arrays first."""
+    memory map) of native-endian integers, float32 or float64; other sources (float16,
+    long double, big-endian, h5py, ...) are read into arrays first."""
     return (isinstance(x, np.ndarray) and not isinstance(x, np.ma.MaskedArray)
-            and x.dtype.isnative and x.dtype.kind in "fiu")
+            and x.dtype in _COMPILED_DTYPES)
 
 
 _KERNELS: Any = None

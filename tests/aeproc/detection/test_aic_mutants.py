@@ -166,3 +166,67 @@ def test_a_record_that_is_not_1d_is_named():
         aic_onsets(np.zeros((2, 5)), w, pretrigger_samples=1, post_samples=0)
     with pytest.raises(AeprocError, match=r"^rec must be 1-D"):
         aic_onsets(np.zeros((2, 5)), w, pretrigger_samples=1, post_samples=0, name="rec")
+
+
+def _two_hits(rng):
+    x = 0.05 * rng.standard_normal(400)
+    for t in (50, 250):
+        x[t:t + 40] += np.sin(0.7 * np.arange(40))
+    return x, HitWindows(start=[50, 250], trigger=[50, 250], peak=[60, 260], end=[80, 280])
+
+
+def test_a_non_finite_sample_of_the_record_is_named_with_its_value(rng):
+    # an array the compiled pass reads directly: the message is read_block's, with the value
+    x, w = _two_hits(rng)
+    x[240] = np.nan  # in the second window (lo = 250 - 30 = 220 … hi = 260)
+    with pytest.raises(AeprocError, match=r"^rec holds a non-finite sample at index 240: "
+                                          r"np\.float64\(nan\); samples must be finite"):
+        aic_onsets(x, w, pretrigger_samples=30, post_samples=5, name="rec")
+
+
+@pytest.mark.parametrize("bad", [240, 220, 260, 20, 60])
+def test_a_source_read_end_to_end_names_the_record_index_of_its_non_finite_sample(rng, bad):
+    # an object array is not checked when read (not a float dtype) and is widened to float64
+    # end to end: the bad sample's index in the packed windows must be mapped back to the
+    # record (the second window, 220…260, is packed after the first one's 41 samples, 20…60:
+    # 240 left unmapped would read 61). The first and last sample of each window are the
+    # edges of the packed index's lookup (a first sample belongs to its own window)
+    x, w = _two_hits(rng)
+    xo = x.astype(object)
+    xo[bad] = float("nan")
+    with pytest.raises(AeprocError, match=rf"^rec holds a non-finite sample at index {bad}$"):
+        aic_onsets(xo, w, pretrigger_samples=30, post_samples=5, name="rec")
+    xo[bad] = x[bad]  # finite again: the same picks as the float64 array (exact: same values)
+    kw = dict(pretrigger_samples=30, post_samples=5)
+    assert aic_onsets(xo, w, **kw).tolist() == aic_onsets(x, w, **kw).tolist()
+
+
+@pytest.mark.parametrize("dtype", [np.float16, np.longdouble])
+def test_records_the_compiled_passes_cannot_read_give_the_float64_picks(rng, dtype):
+    # numba has no float16 or long double: such records are widened to float64 first. The
+    # reference is the definition (naive_pick) on the float64 values of the same samples;
+    # picks are sample indices, compared exactly
+    x, w = _two_hits(rng)
+    x = x.astype(dtype)
+    x64 = x.astype(np.float64)
+    kw = dict(pretrigger_samples=30, post_samples=5)
+    lo, hi = aic_windows(w, n_total=x.size, **kw)
+    expected = [int(lo[i]) + naive_pick(x64[lo[i]:hi[i] + 1]) for i in range(2)]
+    assert aic_onsets(x, w, **kw).tolist() == expected
+
+
+def test_a_non_finite_first_sample_of_the_record_is_refused(rng):
+    # the compiled pass reports the bad sample's index, 0 here: index 0 is a bad sample too
+    x, w = _two_hits(rng)
+    x[0] = np.inf
+    with pytest.raises(AeprocError, match=r"^x holds a non-finite sample at index 0: "):
+        aic_onsets(x, w, pretrigger_samples=50, post_samples=5)  # lo = max(50 - 50, 0) = 0
+
+
+def test_a_big_endian_record_names_itself_at_its_non_finite_sample(rng):
+    # a big-endian array is read window by window (not by the compiled pass): the reader's
+    # message must carry the record's name and index
+    x, w = _two_hits(rng)
+    x[240] = np.nan
+    with pytest.raises(AeprocError, match=r"^rec holds a non-finite sample at index 240: "):
+        aic_onsets(x.astype(">f8"), w, pretrigger_samples=30, post_samples=5, name="rec")

@@ -280,3 +280,209 @@ def test_threshold_track_compares_each_sample_with_its_window(values, data):
 def test_a_bad_threshold_track_is_named(track, match):
     with pytest.raises(AeprocError, match=match):
         threshold_hits(np.ones(10), fs=1.0, threshold_track=track)
+
+
+@pytest.mark.parametrize("dtype", [np.float16, np.longdouble, ">f8"])
+def test_records_the_compiled_passes_cannot_read_give_the_float64_results(dtype):
+    # numba has no float16 or long double: such records (and big-endian ones) are read into
+    # float64 first. Small integers and halves are exact in every one of these types, so the
+    # result is compared exactly (==) with the definitions' reference on the float64 values.
+    rng = np.random.default_rng(7)
+    x64 = rng.integers(-6, 7, 300) / 2.0
+    x = x64.astype(dtype)
+    opts = dict(fs=1.0, threshold_V=2.5, hdt_s=3, hlt_s=1, max_duration_s=20, pdt_s=2,
+                pretrigger_s=2)
+    got = threshold_hits(x, chunk_samples=64, **opts)
+    assert as_tuples(got) == naive_hits(x64, 2.5, 3, 1, 20, 2, 2)
+    assert len(got) > 5  # the case has hits
+    np.testing.assert_array_equal(find_peaks(x, got.trigger, got.end, n_pdt=2), got.peak)
+
+
+def naive_peak(a, n_pdt):
+    """The PDT definition, one sample at a time (as in naive_hits)."""
+    best, k_best = a[0], 0
+    for k in range(1, len(a)):
+        if a[k] > best:
+            if n_pdt is not None and k - k_best > n_pdt:
+                break
+            best, k_best = a[k], k
+    return k_best
+
+
+@pytest.mark.parametrize("n_pdt", [0, 1, 2, None])
+def test_peak_index_of_short_hits_follows_the_definition_for_every_pdt(n_pdt):
+    # every hit of 1…4 samples of values 1…3 (ties included): the sample-by-sample
+    # definition, the NumPy peak_index and the compiled find_peaks agree exactly (indices).
+    # PDT 0 (a new maximum one sample later is already too late) tells the two-sample hit
+    # [1, 3] (peak 0) from the maximum (peak 1)
+    import itertools
+
+    for size in range(1, 5):
+        for vals in itertools.product([1.0, 2.0, 3.0], repeat=size):
+            a = np.array(vals)
+            want = naive_peak(a, n_pdt)
+            assert peak_index(a, n_pdt) == want, (vals, n_pdt)
+            got = find_peaks(a, np.array([0]), np.array([size - 1]), n_pdt=n_pdt)
+            assert got.tolist() == [want], (vals, n_pdt)
+    assert peak_index(np.array([1.0, 3.0]), 0) == 0
+
+
+def test_resolve_threshold_default_gain_is_zero_and_its_message_starts_the_error():
+    # 40 dB_AE = 100 µV at the sensor; without a gain argument nothing is added (rel 1e-12:
+    # a few ulps of 10**x)
+    assert resolve_threshold(None, 40.0) == pytest.approx(1e-4, rel=1e-12)
+    with pytest.raises(AeprocError, match=r"^give exactly one of threshold_V and "
+                                          r"threshold_dBAE, got threshold_V=None, "
+                                          r"threshold_dBAE=None$"):
+        resolve_threshold(None, None)
+
+
+@pytest.mark.parametrize("chunk", [*range(1, 21), None])
+def test_threshold_track_at_every_block_size_when_blocks_span_windows(chunk):
+    # |x| = 2 everywhere; the middle windows' threshold 3 is above it, the others' 1 below:
+    # crossings 0…4 and 10…19 only, whatever block (one that starts inside a window and
+    # reaches the next takes each window's part at that window's threshold; [9, 10) is a
+    # window of one sample). The reference is the per-sample threshold (naive_track_hits);
+    # indices compared exactly
+    x = np.full(20, 2.0)
+    x[1::2] = -2.0
+    edges, levels = np.array([0, 5, 9, 10, 20]), np.array([1.0, 3.0, 3.0, 1.0])
+    w = threshold_hits(x, fs=1.0, threshold_V=99.0, hdt_s=1, chunk_samples=chunk,
+                       threshold_track=(edges, levels))
+    got = list(zip(w.trigger.tolist(), w.end.tolist(), strict=True))
+    assert got == naive_track_hits(x, edges, levels, 1) == [(0, 4), (10, 19)]
+
+
+def test_the_default_gain_of_threshold_hits_is_zero_db():
+    # 40 dB_AE = 100 µV with no gain: 1.05e-4 V crosses; with 1 dB it would not (1.12e-4)
+    x = np.zeros(10)
+    x[4] = 1.05e-4
+    w = threshold_hits(x, fs=1.0, threshold_dBAE=40.0, hdt_s=1)
+    assert w.trigger.tolist() == [4]
+    from aeproc.detection.hits import iter_threshold_hits
+
+    parts = [p for _, p in iter_threshold_hits(x, fs=1.0, threshold_dBAE=40.0, hdt_s=1)]
+    assert HitWindows.concat(parts).trigger.tolist() == [4]
+
+
+def test_a_hit_definition_object_is_used():
+    from aeproc.settings.detection import HitDefinition
+
+    # hdt 1 sample joins crossings 2 and 3 only; hdt 3 (the definition) also joins 6
+    x = np.zeros(12)
+    x[[2, 3, 6]] = 1.0
+    d = HitDefinition(threshold_V=0.5, hdt_s=3.0)
+    w = threshold_hits(x, d, fs=1.0)
+    assert list(zip(w.trigger.tolist(), w.end.tolist(), strict=True)) == [(2, 6)]
+    w1 = threshold_hits(x, d, fs=1.0, hdt_s=1.0)  # an option over the definition
+    assert list(zip(w1.trigger.tolist(), w1.end.tolist(), strict=True)) == [(2, 3), (6, 6)]
+
+
+def test_the_progress_bar_is_off_by_default_and_on_when_asked():
+    import contextlib
+    import io
+
+    x = np.zeros(100)
+    x[50] = 1.0
+    for kw, shown in ((dict(), False), (dict(progress=True), True)):
+        err = io.StringIO()
+        with contextlib.redirect_stderr(err):
+            w = threshold_hits(x, fs=1.0, threshold_V=0.5, hdt_s=1, **kw)
+        assert w.trigger.tolist() == [50]
+        assert bool(err.getvalue()) is shown, kw
+
+
+def test_messages_name_the_record_fs_and_its_unit():
+    with pytest.raises(AeprocError, match=r"^fs must be finite and > 0 Hz, got 0\.0$"):
+        threshold_hits(np.ones(4), fs=0.0, threshold_V=0.5)
+    with pytest.raises(AeprocError, match=r"^rec must be 1-D, got shape \(2, 3\)$"):
+        threshold_hits(np.zeros((2, 3)), fs=1.0, threshold_V=0.5, name="rec")
+    x = np.ones(5)
+    x[2] = np.nan
+    for kw, nm in ((dict(), "x"), (dict(name="rec"), "rec")):
+        with pytest.raises(AeprocError, match=rf"^{nm} holds a non-finite sample at index 2"):
+            threshold_hits(x, fs=1.0, threshold_V=0.5, hdt_s=1, **kw)
+
+
+def test_iter_threshold_hits_defaults_no_bar_and_the_name_x():
+    import contextlib
+    import io
+
+    from aeproc.detection.hits import iter_threshold_hits
+
+    x = np.zeros(100)
+    x[50] = 1.0
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err):
+        parts = [p for _, p in iter_threshold_hits(x, fs=1.0, threshold_V=0.5, hdt_s=1)]
+    assert HitWindows.concat(parts).trigger.tolist() == [50]
+    assert err.getvalue() == ""  # no progress bar unless asked
+    x[7] = np.nan
+    with pytest.raises(AeprocError, match=r"^x holds a non-finite sample at index 7"):
+        list(iter_threshold_hits(x, fs=1.0, threshold_V=0.5, hdt_s=1))
+
+
+@pytest.mark.parametrize(("option", "value", "match"), [
+    ("pdt_s", 1e-7, r"^pdt_s=1e-07 s is 0\.1 samples at fs=1e\+06 Hz; it must round to at "
+                    r"least 1 sample\(s\)$"),
+    ("max_duration_s", 1e-7, r"^max_duration_s=1e-07 s is 0\.1 samples at fs=1e\+06 Hz"),
+    ("hlt_s", -1.0, r"^hlt_s must be finite and ≥ 0 s, got -1\.0$"),
+    ("pretrigger_s", -1.0, r"^pretrigger_s must be finite and ≥ 0 s, got -1\.0$"),
+])
+def test_each_time_option_is_named_in_its_message(option, value, match):
+    # a PDT or maximum duration shorter than one sample is refused (not taken as 0 samples)
+    with pytest.raises(AeprocError, match=match):
+        threshold_hits(np.ones(4), fs=1e6, threshold_V=0.5, **{option: value})
+
+
+def test_iter_threshold_hits_yields_each_block_edge_once_and_the_bar_shows_the_record():
+    import contextlib
+    import io
+
+    from aeproc.detection.hits import iter_threshold_hits
+
+    x = np.zeros(100)
+    x[[10, 95]] = 1.0
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err):
+        steps = list(iter_threshold_hits(x, fs=1.0, threshold_V=0.5, hdt_s=1, chunk_samples=30,
+                                         progress=True, name="rec"))
+    assert [hi for hi, _ in steps] == [30, 60, 90, 100]  # the record's end once, last
+    assert HitWindows.concat([w for _, w in steps]).trigger.tolist() == [10, 95]
+    # the bar is described by the record's name, out of the record's 100 samples (the
+    # count shown depends on tqdm's refresh interval: not asserted)
+    assert "threshold rec" in err.getvalue()
+    assert "/100 [" in err.getvalue()
+
+
+def test_hit_windows_fields_are_int64_whatever_they_are_given_as():
+    # the class promises int64 arrays: floats and int32 are cast (values exact)
+    w = HitWindows([0.0, 5.0], np.array([1, 6], dtype=np.int32), [2, 7], np.array([3.0, 8.0]))
+    for f in ("start", "trigger", "peak", "end"):
+        assert getattr(w, f).dtype == np.int64, f
+    assert as_tuples(w) == [(0, 1, 2, 3), (5, 6, 7, 8)]
+
+
+def test_find_peaks_takes_float_bounds_and_windows_past_the_record_end():
+    # bounds given as floats or lists are sample indices all the same
+    x = np.array([0.0, 1.0, 3.0, 2.0, 0.0, 5.0, 4.0])
+    assert find_peaks(x, np.array([1.0, 5.0]), np.array([3.0, 6.0])).tolist() == [2, 5]
+    assert find_peaks(x, [1, 5], [3, 6]).tolist() == [2, 5]
+    # a window reaching past the record's end is read as x[trigger:end + 1] (NumPy's slice,
+    # cut at the end): the sample after the record (100 in the parent array) is not read
+    big = np.array([0.0, 1.0, 3.0, 2.0, 100.0])
+    rec = big[:4]
+    for end in (4, 9):
+        assert find_peaks(rec, np.array([1]), np.array([end])).tolist() == [2]
+        assert find_peaks(rec, np.array([1]), np.array([end]), n_pdt=3).tolist() == [2]
+
+
+def test_find_peaks_of_a_source_read_hit_by_hit_stays_in_the_hit_and_widens_integers():
+    # big-endian records are read hit by hit: the peak lies in x[trigger:end + 1] (the
+    # larger sample after the end is not the hit's), and |−32768| of int16 is 32768, the
+    # largest (abs in int16 would wrap to −32768)
+    x = np.array([0.0, 1.0, 3.0, 2.0, 100.0], dtype=">f8")
+    assert find_peaks(x, np.array([1]), np.array([3])).tolist() == [2]
+    assert find_peaks(x, np.array([1]), np.array([3]), n_pdt=2).tolist() == [2]
+    i = np.array([0, -32768, 5], dtype=">i2")
+    assert find_peaks(i, np.array([0]), np.array([2])).tolist() == [1]
