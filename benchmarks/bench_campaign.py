@@ -18,7 +18,8 @@ Memory: peak resident memory (``VmHWM``) of the scheduler and of each worker. Ev
 is the best of ``REPEAT`` (3), the 1- and 2-worker runs interleaved on two clusters open
 at once, so a change in the machine's load hits both.
 
-The split rows: one long synthetic 1 MHz record (15 s; 6 s with ``--quick``) in an HDF5
+The split rows: one long synthetic 1 MHz record (40 s; 12 s with ``--quick``) cut into
+nominal blocks of 2 s (the campaign's own default ``split_block_s`` is 10 s) in an HDF5
 file, :func:`aeproc.campaign.split.detect_split` on 1 and 2 workers (each worker
 memory-maps the file and reads its blocks), each catalog checked equal to serial
 ``detect`` bit for bit, serial ``detect`` timed in this process for reference; once with
@@ -57,8 +58,8 @@ LONG_S = 10.0 if "--quick" in sys.argv[1:] else 20.0
 SHORT_S = 1.0
 #: ``--split-only``: only the split row (for re-measuring it alone).
 SPLIT_ONLY = "--split-only" in sys.argv[1:]
-#: Nominal block of the split record (s): 12 tasks of the quick record, 30 of the full one.
-SPLIT_BLOCK_S = 0.5
+#: Nominal block of the split record (s): 6 tasks of the quick record, 20 of the full one.
+SPLIT_BLOCK_S = 2.0
 
 
 def _vmhwm_mb() -> float:
@@ -309,7 +310,7 @@ def main(quick: bool = False) -> str:
     """Run the campaign benchmark and return the markdown section."""
     from aeproc.settings import Detection
 
-    split_s = 6.0 if quick else 15.0
+    split_s = 12.0 if quick else 40.0
     load0 = os.getloadavg()
     root = Path(tempfile.mkdtemp(prefix="aeproc-bench-campaign-"))
     sections, loads = [], [f"{load0[0]:.1f}"]
