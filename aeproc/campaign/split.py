@@ -77,6 +77,7 @@ long records to HDF5 first).
 
 from __future__ import annotations
 
+import functools
 import os
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -352,6 +353,18 @@ class _Block:
     inputs: list[dict[str, Any]] | None
 
 
+@functools.lru_cache(maxsize=4)
+def _opened(path: str, roles: tuple[str, ...] | None, mtime_ns: int, size: int) -> Trace:
+    """The trace of ``path`` as a worker opened it, kept for the worker's next blocks.
+
+    Opening checks every sample (the readers' finite-sample scan), so opening the file per
+    block made each block's task scan the whole record: the work of a split grew as the
+    record's length times its number of blocks. A worker opens the file once (a memory map;
+    a changed file — another modification time or size — is opened again).
+    """
+    return _one_trace(path, roles)
+
+
 def _block_task(block: _Block, data: np.ndarray | None) -> tuple[pd.DataFrame, dict[str, Any]]:
     """One block's kept rows (samples and onsets on the whole record's grid) and attrs."""
     from obspy import Trace, UTCDateTime
@@ -361,7 +374,8 @@ def _block_task(block: _Block, data: np.ndarray | None) -> tuple[pd.DataFrame, d
 
     b = block
     if data is None:  # the worker reads its own block of the file
-        data = np.asarray(_one_trace(b.path, b.roles).data[b.pre:b.hi])
+        st = os.stat(b.path)
+        data = np.asarray(_opened(b.path, b.roles, st.st_mtime_ns, st.st_size).data[b.pre:b.hi])
     head, data = data[:b.lo - b.pre], data[b.lo - b.pre:]
     state = None if b.state is None else b.state.with_previous(head)
     hdr = dict(b.header)

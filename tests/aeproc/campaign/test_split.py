@@ -319,3 +319,23 @@ def test_stalta_split_on_one_worker_from_a_file(tmp_path, stalta_trace):
     s = Detection().with_options(**STALTA["classic"])
     _assert_serial(detect_split(path, s, workers=1, block_s=0.04), detect(read(path), s),
                    min_hits=80)
+
+
+def test_a_worker_opens_the_file_once_for_all_its_blocks(monkeypatch, tmp_path):
+    # opening a recording scans every sample (the finite check): a worker that opened the
+    # file per block made a split's work grow as record length x blocks. The worker's
+    # opened trace is kept per (path, roles, modification time, size): opened once for
+    # every block, again only when the file changed.
+    import aeproc.campaign.split as sp
+
+    sp._opened.cache_clear()
+    calls = []
+    monkeypatch.setattr(sp, "_one_trace", lambda path, roles: calls.append(path) or path)
+    p = str(tmp_path / "rec.h5")
+    for _ in range(5):
+        assert sp._opened(p, ("hf",), 1, 100) == p
+    assert calls == [p]
+    sp._opened(p, ("hf",), 2, 100)  # the file was rewritten: opened again
+    sp._opened(p, ("hf",), 2, 101)
+    assert calls == [p, p, p]
+    sp._opened.cache_clear()
