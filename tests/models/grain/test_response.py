@@ -8,7 +8,6 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from models.grain.contact import GLASS, collision
 from models.grain.excitation import HalfSinePulse, friction_force, half_sine_peak
 from models.grain.response import (
     FFTOptions,
@@ -21,11 +20,7 @@ from models.grain.response import (
     respond,
 )
 from models.grain.structures import ModalDamping, RayleighDamping, force_chain, tetrahedron
-
-ZIG = force_chain(8, contact_force_N=0.1, geometry="zigzag")
-IN, OUT = (3, "x"), (5, "z")
-COL = collision(radius_m=1e-3, material=GLASS, speed_m_s=0.05)
-PULSE = HalfSinePulse(COL.duration_s, impulse_Ns=COL.impulse_Ns)
+from tests.models.grain._zigzag import COL, IN, OUT, PULSE, ZIG
 
 
 def _ode(s, force_fn, t_eval, i, o, quantity="displacement", max_step=np.inf):

@@ -15,7 +15,6 @@ import warnings
 import numpy as np
 import pytest
 
-from models.grain.contact import GLASS, collision
 from models.grain.excitation import HalfSinePulse
 from models.grain.response import (
     FFTOptions,
@@ -29,11 +28,8 @@ from models.grain.response import (
     ringdown_samples,
 )
 from models.grain.structures import force_chain
+from tests.models.grain._zigzag import IN, OUT, PULSE, ZIG
 
-ZIG = force_chain(8, contact_force_N=0.1, geometry="zigzag")
-IN, OUT = (3, "x"), (5, "z")
-COL = collision(radius_m=1e-3, material=GLASS, speed_m_s=0.05)
-PULSE = HalfSinePulse(COL.duration_s, impulse_Ns=COL.impulse_Ns)
 Q3 = "displacement, velocity, acceleration"
 
 
