@@ -479,7 +479,7 @@ def trace_spectra(
     settings = {"n_samples": n, "pretrigger_samples": pre, "nfft": nfft or n, "window": window,
                 "scaling": scaling, "detrend": detrend, "fs": fs}
     return EventSpectra(
-        trace.id, freqs, amps, on,
+        trace.id, freqs, amps, on.astype(np.int64),  # integral (event_spectra checked)
         np.arange(on.size) if index is None else np.asarray(index),
         unit if scaling == "amplitude" else f"{unit}/√Hz", settings,
     )
