@@ -149,8 +149,12 @@ def default_bands(fs: float, sensor_band_kHz: tuple[float, float] | None = None
         return tuple(itertools.pairwise(e))
     lo, hi = float(sensor_band_kHz[0]), min(float(sensor_band_kHz[1]), nyq_kHz)
     if not 0 <= lo < hi:
-        raise AeprocError(f"sensor band ({sensor_band_kHz[0]:g}, {sensor_band_kHz[1]:g}) kHz "
-                          f"lies above the Nyquist frequency {nyq_kHz:g} kHz (fs = {fs:g} Hz)")
+        band = f"sensor band ({sensor_band_kHz[0]:g}, {sensor_band_kHz[1]:g}) kHz"
+        if lo >= nyq_kHz:
+            raise AeprocError(f"{band} lies above the Nyquist frequency {nyq_kHz:g} kHz "
+                              f"(fs = {fs:g} Hz)")
+        raise AeprocError(f"{band} is empty or has a negative edge: it needs "
+                          "0 ≤ low < high (kHz)")
     return tuple(itertools.pairwise(lo + (hi - lo) * k / 4 for k in range(5)))
 
 

@@ -47,10 +47,14 @@ def test_a_sensor_band_not_below_nyquist_or_empty_is_an_error_with_its_numbers(b
         default_bands(100e3, band)
 
 
-def test_a_sensor_band_of_equal_edges_below_nyquist_is_an_error():
-    # lo == hi < Nyquist: no band to split (0 ≤ lo < hi is strict at hi)
-    with pytest.raises(AeprocError, match=r"^sensor band \(30, 30\) kHz"):
-        default_bands(1e6, (30, 30))
+@pytest.mark.parametrize("band", [(30, 30), (40, 30), (-5, 30)])
+def test_a_sensor_band_below_nyquist_that_is_empty_or_negative_says_so(band):
+    # lo == hi, lo > hi (< Nyquist) or lo < 0: no band to split (0 ≤ lo < hi); the message
+    # names the band and the rule, not the Nyquist frequency (which it does not exceed)
+    want = (f"sensor band ({band[0]:g}, {band[1]:g}) kHz is empty or has a negative edge: "
+            "it needs 0 ≤ low < high (kHz)")
+    with pytest.raises(AeprocError, match=f"^{re.escape(want)}$"):
+        default_bands(1e6, band)
 
 
 # ---------------------------------------------------------------- feature_batches
