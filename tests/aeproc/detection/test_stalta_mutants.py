@@ -250,7 +250,8 @@ def test_iter_characteristic_blocks_tile_the_record():
     assert np.array_equal(np.concatenate([c for _, c in blocks]), classic_sta_lta(x, 5, 50))
 
 
-def test_progress_bar_counts_every_sample_once(monkeypatch):
+def _recording_bar(monkeypatch):
+    """Replace stalta's progress bar by one that records its calls; return the record."""
     seen = []
 
     class Bar:
@@ -264,6 +265,11 @@ def test_progress_bar_counts_every_sample_once(monkeypatch):
             seen.append(("close",))
 
     monkeypatch.setattr(stalta, "progress_bar", Bar)
+    return seen
+
+
+def test_progress_bar_counts_every_sample_once(monkeypatch):
+    seen = _recording_bar(monkeypatch)
     characteristic(_noise(1000), nsta=5, nlta=50, method="classic", chunk_samples=400,
                    progress=True, name="ch1")
     assert seen == [("open", 1000, True, "classic STA/LTA ch1"), ("update", 400),
@@ -544,19 +550,7 @@ def test_progress_of_the_resumable_passes_and_their_blocks(monkeypatch):
     # the bar of onsets_and_states counts every sample once, in its blocks (cut at the
     # chunk edges 0, 400, 800 and at the state samples 300); onsets / iter_frozen pass
     # their chunk_samples on (the bar sees their blocks); kernel_blocks' defaults: no bar
-    seen = []
-
-    class Bar:
-        def __init__(self, total, *, progress, desc):
-            seen.append(("open", total, progress, desc))
-
-        def update(self, k):
-            seen.append(("update", k))
-
-        def close(self):
-            seen.append(("close",))
-
-    monkeypatch.setattr(stalta, "progress_bar", Bar)
+    seen = _recording_bar(monkeypatch)
     x = _noise(1000, seed=17)
     stalta.onsets_and_states(x, _pass_spec(), [300], chunk_samples=400)
     assert seen == [("open", 1000, False, "recursive STA/LTA x"), ("update", 300),
