@@ -57,3 +57,20 @@ def assert_same_results(a: Any, b: Any) -> None:
         if name == "catalogs":  # the frames themselves, whatever mapping holds them
             x, y = {k: x[k] for k in x}, {k: y[k] for k in y}
         assert_same(x, y, name)
+
+
+def detected_catalog(toml: Any, role: str, options: Mapping[str, Any]) -> pd.DataFrame:
+    """The role's catalog by the public ``detect()``, on the role's traces, with the
+    effective detection settings of ``process(toml, **options)``: the independent reference
+    of what ``process`` detects."""
+    from obspy import Stream
+
+    from aeproc.detection.detector import detect
+    from aeproc.io.experiment import Experiment
+    from aeproc.pipeline import resolve_settings
+
+    exp = Experiment.load(toml)
+    st = Stream([tr for tr in exp.read_stream() if tr.stats.aeproc["role"] == role])
+    cfg = resolve_settings(exp, **{k: v for k, v in options.items() if k != "rng"})
+    return detect(st, cfg.detection[role], roles=(role,),
+                  displacement_rate_m_per_s=exp.displacement_rate_m_per_s)

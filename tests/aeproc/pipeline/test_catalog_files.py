@@ -16,12 +16,12 @@ import pytest
 from obspy import Stream
 
 import aeproc.detection.catalog as catalog_mod
-from aeproc.detection.detector import detect
 from aeproc.io.experiment import Experiment
-from aeproc.pipeline import Results, process, resolve_settings
+from aeproc.pipeline import Results, process
 from aeproc.pipeline._catalogs import COLUMNS, Catalogs
 from aeproc.reporting.report import render
 from tests.aeproc._experiment_fixture import make_experiment
+from tests.aeproc.pipeline._compare import detected_catalog
 
 FAST = {"n_boot": 30, "n_null": 30, "gof_boot": 5, "rng": 2}  # coarse bands/nulls: speed
 
@@ -38,12 +38,7 @@ def results(truth):
 
 
 def _detected(toml, role):
-    """The whole-frame catalog of the public detect(), with the run's settings (reference)."""
-    exp = Experiment.load(toml)
-    st = Stream([tr for tr in exp.read_stream() if tr.stats.aeproc["role"] == role])
-    cfg = resolve_settings(exp, **{k: v for k, v in FAST.items() if k != "rng"})
-    return detect(st, cfg.detection[role], roles=(role,),
-                  displacement_rate_m_per_s=exp.displacement_rate_m_per_s)
+    return detected_catalog(toml, role, FAST)
 
 
 @pytest.mark.parametrize("role", ["lf", "hf"])

@@ -9,11 +9,10 @@ from obspy import Stream
 
 import aeproc.detection.detector as detector
 from aeproc.core.errors import AeprocError
-from aeproc.detection.detector import detect
 from aeproc.io.experiment import Experiment
-from aeproc.pipeline import process, resolve_settings
+from aeproc.pipeline import process
 from tests.aeproc._experiment_fixture import make_experiment
-from tests.aeproc.pipeline._compare import assert_same_results
+from tests.aeproc.pipeline._compare import assert_same_results, detected_catalog
 
 FAST = {"n_boot": 50, "n_null": 50, "gof_boot": 20, "rng": 3}  # coarse bands/nulls: speed
 
@@ -30,13 +29,7 @@ def normal(truth):
 
 
 def _independent_catalog(toml, role):
-    """The role's catalog by the public detect(), on the role's traces, with the run's
-    effective detection settings: what process would detect."""
-    exp = Experiment.load(toml)
-    st = Stream([tr for tr in exp.read_stream() if tr.stats.aeproc["role"] == role])
-    cfg = resolve_settings(exp, **{k: v for k, v in FAST.items() if k != "rng"})
-    return detect(st, cfg.detection[role], roles=(role,),
-                  displacement_rate_m_per_s=exp.displacement_rate_m_per_s)
+    return detected_catalog(toml, role, FAST)
 
 
 @pytest.mark.parametrize("roles", [("hf",), ("lf", "hf")])
