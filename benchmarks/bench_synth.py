@@ -20,9 +20,16 @@ Tables:
    in one warm process, both codes, ``workers`` 1 and 2, with the largest difference of
    the records (0: bit-identical).
 
+5. With ``--baseline DIR`` (a folder holding another version's ``aeproc`` and ``models``
+   packages, e.g. a ``git worktree`` of an older commit): that version against the current
+   one on the sample scene, in fresh processes alternating (best of 3), the command and the
+   warm inner API (``synth(scene)`` after one warm-up call in the same process), with the
+   largest difference of the float32 records and of the float64 records without the ADC
+   step, and the truth's largest relative difference.
+
 Usage::
 
-    .venv/bin/python benchmarks/bench_synth.py [--quick]
+    .venv/bin/python benchmarks/bench_synth.py [--quick] [--baseline DIR]
 """
 
 from __future__ import annotations
@@ -132,6 +139,13 @@ def _timed(fn):
     t0 = time.perf_counter()
     out = fn()
     return out, time.perf_counter() - t0
+
+
+def _timed_cpu(fn):
+    """``fn()``, its wall time and its CPU time (user + system of this process, s)."""
+    t0, c0 = time.perf_counter(), time.process_time()
+    out = fn()
+    return out, time.perf_counter() - t0, time.process_time() - c0
 
 
 def _segments(r, n_seg: int):
@@ -293,6 +307,155 @@ def table_command(quick: bool) -> str:
     return "\n".join(rows)
 
 
+#: A fresh process timing ``synth(scene)`` warm (argv: scene, repeats, output .npz path):
+#: one warm-up call, then the best of ``repeats``; it saves the records (float32 as
+#: synthesised, and float64 without the ADC step) and the truth's numeric columns.
+_API_RUNNER = """
+import json, sys, time
+import numpy as np
+from aeproc.synthesis.scene import load_scene
+from aeproc.synthesis.synth import synth
+scene = load_scene(sys.argv[1])
+raw = scene.updated({"synthesis": {"dtype": "float64"},
+                     "sensors": {x.name: {"lsb_V": 0.0} for x in scene.sensors}})
+synth(scene)
+best, best_cpu, stages = float("inf"), float("inf"), {}
+for _ in range(int(sys.argv[2])):
+    t0, c0 = time.perf_counter(), time.process_time()
+    r = synth(scene)
+    dt, cpu = time.perf_counter() - t0, time.process_time() - c0
+    best_cpu = min(best_cpu, cpu)
+    if dt < best:
+        best, stages = dt, dict(r.timings_s)
+r64 = synth(raw)
+arrays = {f"f32:{tr.id}": tr.data for tr in r.stream}
+arrays.update({f"f64:{tr.id}": tr.data for tr in r64.stream})
+arrays.update({f"truth:{c}": r.truth[c].to_numpy() for c in r.truth.columns
+               if r.truth[c].dtype.kind in "fiub"})
+np.savez(sys.argv[3], **arrays)
+print(json.dumps({"best_s": best, "best_cpu_s": best_cpu, "stages_s": stages}))
+"""
+
+
+def _baseline_env(baseline: Path | None) -> dict[str, str]:
+    import os
+
+    env = dict(os.environ)
+    if baseline is not None:  # the baseline's packages shadow the editable install
+        env["PYTHONPATH"] = str(baseline)
+    return env
+
+
+def _records_diff(a: dict, b: dict, prefix: str) -> float:
+    return max(float(np.max(np.abs(a[k].astype(float) - b[k].astype(float))))
+               for k in a if k.startswith(prefix))
+
+
+def _truth_rel_diff(a: dict, b: dict) -> float:
+    out = 0.0
+    for k in a:
+        if not k.startswith("truth:"):
+            continue
+        x, y = a[k].astype(float), b[k].astype(float)
+        if not np.array_equal(np.isnan(x), np.isnan(y)):
+            return float("inf")
+        ok = ~np.isnan(x)
+        scale = np.maximum(np.abs(x[ok]), np.finfo(float).tiny)
+        out = max(out, float(np.max(np.abs(x[ok] - y[ok]) / scale, initial=0.0)))
+    return out
+
+
+def table_baseline(quick: bool, baseline: Path) -> str:
+    """A baseline version against the current one: the command and the warm API."""
+    import json
+
+    from aeproc.io import hdf5
+
+    repeat = 2 if quick else 3
+    duration = 10.0
+    codes = {"baseline": Path(baseline).resolve(), "current": None}
+    best_cmd = {c: float("inf") for c in codes}
+    best_api = {c: float("inf") for c in codes}
+    best_start = {c: float("inf") for c in codes}
+    best_cpu = {c: float("inf") for c in codes}
+    stages: dict[str, dict] = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        arrays = {}
+        for _ in range(repeat):  # alternating rounds: a burst of load hits both
+            for code, path in codes.items():
+                out = Path(tmp) / f"cmd-{code}"
+                shutil.rmtree(out, ignore_errors=True)
+                t0 = time.perf_counter()
+                subprocess.run([sys.executable, "-c", _RUNNER, "current", "", "synth",
+                                str(SAMPLE_SCENE), "-o", str(out)], check=True,
+                               capture_output=True, cwd=tmp, env=_baseline_env(path))
+                best_cmd[code] = min(best_cmd[code], time.perf_counter() - t0)
+                t0 = time.perf_counter()
+                subprocess.run([sys.executable, "-c", _RUNNER, "current", "", "synth",
+                                str(SAMPLE_SCENE), "-o", str(Path(tmp) / f"short-{code}"),
+                                "--duration-s", "0.01"],
+                               check=True, capture_output=True, cwd=tmp,
+                               env=_baseline_env(path))
+                best_start[code] = min(best_start[code], time.perf_counter() - t0)
+                npz = Path(tmp) / f"api-{code}.npz"
+                res = subprocess.run([sys.executable, "-c", _API_RUNNER, str(SAMPLE_SCENE),
+                                      str(repeat), str(npz)], check=True, capture_output=True,
+                                     text=True, cwd=tmp, env=_baseline_env(path))
+                info = json.loads(res.stdout.strip().splitlines()[-1])
+                best_cpu[code] = min(best_cpu[code], info["best_cpu_s"])
+                if info["best_s"] < best_api[code]:
+                    best_api[code], stages[code] = info["best_s"], info["stages_s"]
+                with np.load(npz) as z:
+                    arrays[code] = {k: z[k] for k in z.files}
+        files = {c: hdf5.read_stream(Path(tmp) / f"cmd-{c}" / "waveforms.h5") for c in codes}
+        cmd_diff = _max_diff(files["baseline"], files["current"])
+    a, b = arrays["baseline"], arrays["current"]
+    rows = [f"| code | command, wall best of {repeat} (s) | command × real time | command "
+            f"`--duration-s 0.01` (start-up, s) | warm `synth(scene)`, best of {repeat} (s) | "
+            "API × real time | API CPU time, best (s) | API × real time in CPU time | "
+            "API speed-up (wall / CPU) | max abs. difference, float32 records (V) | "
+            "float64 records, no ADC step (V) | truth max rel. difference |",
+            "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    diffs = {"baseline": ("—", "—", "—"),
+             "current": (f"{cmd_diff:.1e}", f"{_records_diff(a, b, 'f64:'):.1e}",
+                         f"{_truth_rel_diff(a, b):.1e}")}
+    for code in codes:
+        d32, d64, dtr = diffs[code]
+        rows.append(
+            f"| {code} | {best_cmd[code]:.2f} | {duration / best_cmd[code]:.2f} | "
+            f"{best_start[code]:.2f} | {best_api[code]:.2f} | {duration / best_api[code]:.1f} | "
+            f"{best_cpu[code]:.2f} | {duration / best_cpu[code]:.1f} | "
+            f"{best_api['baseline'] / best_api[code]:.2f}× / "
+            f"{best_cpu['baseline'] / best_cpu[code]:.2f}× | {d32} | {d64} | {dtr} |")
+    rows.append("")
+    for code in codes:
+        st = ", ".join(f"{k} {v:.2f} s" for k, v in stages[code].items())
+        rows.append(f"Stages of the best warm run, {code}: {st}.  ")
+    rows.append(f"float32 records of the warm API identical: "
+                f"{'yes' if _records_diff(a, b, 'f32:') == 0 else 'no'}.")
+    return "\n".join(rows)
+
+
+def _truth_diff(a, b) -> str:
+    """Largest relative difference of two truth tables' float columns ("no" if any other
+    column or the NaN pattern differs)."""
+    if list(a.columns) != list(b.columns) or len(a) != len(b):
+        return "no"
+    worst = 0.0
+    for c in a.columns:
+        x, y = a[c].to_numpy(), b[c].to_numpy()
+        if a[c].dtype.kind != "f":
+            if not a[c].equals(b[c]):
+                return "no"
+            continue
+        if not np.array_equal(np.isnan(x), np.isnan(y)):
+            return "no"
+        ok = ~np.isnan(x)
+        scale = np.maximum(np.abs(x[ok]), np.finfo(float).tiny)
+        worst = max(worst, float(np.max(np.abs(x[ok] - y[ok]) / scale, initial=0.0)))
+    return f"{worst:.1e}"
+
+
 def table_api(quick: bool) -> str:
     """``synth(scene)`` in one warm process: previous against current code, workers 1 and 2."""
     from aeproc.synthesis.scene import load_scene
@@ -316,13 +479,12 @@ def table_api(quick: bool) -> str:
     ref = runs[ref_name][0][0]
     t_ref = min(t for _, t in runs[ref_name])
     rows = [f"| code | wall, best of {repeat} (s) | × real time | speed-up vs previous | "
-            "max abs. difference of the records (V) | truth identical |",
-            "|---|---:|---:|---:|---:|:---:|"]
+            "max abs. difference of the records (V) | truth: max rel. difference (other "
+            "columns identical) |", "|---|---:|---:|---:|---:|:---:|"]
     for name, res in runs.items():
         r, t = res[0][0], min(t for _, t in res)
-        same = all(r.truth[c].equals(ref.truth[c]) for c in r.truth.columns)
         rows.append(f"| {name} | {t:.2f} | {scene.duration_s / t:.1f} | {t_ref / t:.2f}× | "
-                    f"{_max_diff(ref.stream, r.stream):.1e} | {'yes' if same else 'no'} |")
+                    f"{_max_diff(ref.stream, r.stream):.1e} | {_truth_diff(ref.truth, r.truth)} |")
     r = runs["current, workers=2"][0][0]
     stages = ", ".join(f"{k} {v:.2f} s" for k, v in r.timings_s.items())
     rows += ["", f"Stages of the current code (workers=2, one run): {stages}."]
@@ -342,13 +504,13 @@ def table_convolution(quick: bool) -> str:
     for _ in range(repeat):  # alternating rounds
         for m in ("fft", "direct", "auto"):
             sc = raw.updated({"synthesis": {"convolution": m}})
-            runs.setdefault(m, []).append(_timed(lambda sc=sc: synth(sc)))
+            runs.setdefault(m, []).append(_timed_cpu(lambda sc=sc: synth(sc)))
     for m in runs:
         f32[m] = synth(base.updated({"synthesis": {"convolution": m}})).stream
-    rows = [f"| convolution | wall, best of {repeat} (s) | time / fft | max abs. difference "
-            "vs fft / trace peak (float64, no ADC step) | vs direct | float32 sample record "
-            "identical to fft |", "|---|---:|---:|---:|---:|:---:|"]
-    t_fft = min(t for _, t in runs["fft"])
+    rows = [f"| convolution | wall, best of {repeat} (s) | CPU, best of {repeat} (s) | CPU time "
+            "/ fft | max abs. difference vs fft / trace peak (float64, no ADC step) | vs direct "
+            "| float32 sample record identical to fft |", "|---|---:|---:|---:|---:|---:|:---:|"]
+    t_fft = min(c for _, _, c in runs["fft"])
 
     def rel(a, b):
         return max(float(np.max(np.abs(x.data - y.data)) / np.max(np.abs(x.data)))
@@ -356,16 +518,20 @@ def table_convolution(quick: bool) -> str:
 
     ref, direct = runs["fft"][0][0].stream, runs["direct"][0][0].stream
     for m, res in runs.items():
-        r, t = res[0][0], min(t for _, t in res)
+        r, t, c = res[0][0], min(x[1] for x in res), min(x[2] for x in res)
         same = all(np.array_equal(x.data, y.data) for x, y in zip(f32["fft"], f32[m],
                                                                    strict=True))
-        rows.append(f"| {m} | {t:.2f} | {t / t_fft:.2f} | {rel(ref, r.stream):.1e} | "
+        rows.append(f"| {m} | {t:.2f} | {c:.2f} | {c / t_fft:.2f} | {rel(ref, r.stream):.1e} | "
                     f"{rel(direct, r.stream):.1e} | {'yes' if same else 'no'} |")
     return "\n".join(rows)
 
 
-def main(quick: bool = False) -> str:
-    """Run the synth benchmarks; return the markdown section."""
+def main(quick: bool = False, baseline: Path | None = None) -> str:
+    """Run the synth benchmarks; return the markdown section (``baseline``: table 5)."""
+    extra = []
+    if baseline is not None:
+        extra = ["### Baseline against current: the sample scene, command and warm API "
+                 f"(baseline `{baseline}`)", table_baseline(quick, baseline), ""]
     parts = [
         "## synth: reuse of responses and templates",
         "",
@@ -401,13 +567,16 @@ def main(quick: bool = False) -> str:
         "for dense scenes (1 mm beads): it ignores the speed dependence of the Hertz contact "
         "time (t_c ∝ v^-1/5), which table 2 shows as the V·s difference of collision events; "
         "a small friction bank biases the V·s distribution (table 3). "
-        "`convolution = \"fft\"` (default) keeps the records and the truth of the previous "
-        "event-by-event code bit for bit; `\"direct\"` and `\"auto\"` differ from it by "
-        "~1e-15 of a trace's peak (float64) and give the same float32 sample records. "
-        "`workers` changes no bit; keep 1 (default) on a shared machine.",
+        "`convolution = \"auto\"` (default) takes per batch of events the cheaper of the "
+        "compiled direct sums and the batched FFTs; it differs from `\"fft\"` (the previous "
+        "event-by-event code, bit for bit) by ~1e-15 of a trace's peak (float64) and gives the "
+        "same float32 sample records. `workers` changes no bit; keep 1 (default) on a shared "
+        "machine.",
     ]
+    parts[4:4] = extra  # after the introduction
     return "\n".join(parts)
 
 
 if __name__ == "__main__":
-    print(main(quick="--quick" in sys.argv))
+    _base = sys.argv[sys.argv.index("--baseline") + 1] if "--baseline" in sys.argv else None
+    print(main(quick="--quick" in sys.argv, baseline=None if _base is None else Path(_base)))

@@ -356,9 +356,11 @@ class SynthesisSpec:
     spread of a bundle.
 
     ``convolution`` is how an event's force meets the kernels (per-event templates):
-    ``"fft"`` (default: the FFT convolution of ``scipy.signal.fftconvolve``, whose round-off
-    is ~1e-16 of a waveform's peak, on every sample), ``"direct"`` (the sums themselves, at
-    the kept samples only) or ``"auto"`` (the cheaper of the two per batch of events).
+    ``"auto"`` (default: the cheaper of the two below per batch of events), ``"fft"`` (the
+    FFT convolution of ``scipy.signal.fftconvolve``, whose round-off is ~1e-16 of a
+    waveform's peak, on every sample) or ``"direct"`` (the sums themselves, at the kept
+    samples only). The three agree to ~1e-15 of a trace's peak (float64) and gave the same
+    float32 sample records (``docs/performance.md``, synth).
     """
 
     templates: Literal["shared", "per_event"] = "per_event"
@@ -367,7 +369,7 @@ class SynthesisSpec:
     max_template_s: float = 0.02
     filter_order: int = 4
     dtype: Literal["float32", "float64"] = "float32"
-    convolution: Literal["fft", "direct", "auto"] = "fft"
+    convolution: Literal["fft", "direct", "auto"] = "auto"
 
     FIELDS: ClassVar[_FieldMap] = {
         "templates": (_choice(("per_event", "shared")), "per_event"),
@@ -376,7 +378,7 @@ class SynthesisSpec:
         "max_template_s": (_pos, 0.02),
         "filter_order": (_int(1), 4),
         "dtype": (_choice(("float32", "float64")), "float32"),
-        "convolution": (_choice(("fft", "direct", "auto")), "fft"),
+        "convolution": (_choice(("auto", "fft", "direct")), "auto"),
     }
 
 

@@ -69,7 +69,7 @@ the key names)::
     max_template_s = 0.02             # longest template (ring-down of the force chain)
     filter_order = 4                  # causal Butterworth order of each sensor's band
     dtype = "float32"                 # "float32" | "float64"
-    convolution = "fft"               # "fft" | "direct" | "auto" (per-event templates)
+    convolution = "auto"              # "auto" | "fft" | "direct" (per-event templates)
 
     [[sensors]]
     name = "FORCE"                    # required; becomes the trace's channel code

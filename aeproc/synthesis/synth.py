@@ -33,11 +33,14 @@ Steps 1 and 2 are in :mod:`aeproc.synthesis.sources`, the waveform templates of 
 them together.
 
 Speed: per-event waveforms are computed in batches of one structure, excitation and force
-length (one batched FFT per batch against the kernel's spectrum, computed once; or, with
-``[synthesis] convolution = "direct"``/``"auto"``, compiled sums at the kept samples only),
-the friction forces of a channel in one draw, and the band noise of a channel in a second
-thread (``workers``). With the default ``convolution = "fft"`` the records and the truth are
-those of the event-by-event computation, bit for bit (``tests/aeproc/synthesis/test_fast_synth.py``;
+length — with the default ``[synthesis] convolution = "auto"`` per batch either compiled
+sums at the kept samples only or batched FFTs against the kernel's spectrum (computed
+once), whichever needs fewer operations — the friction forces of a channel in one draw,
+the ADC step and the cast in one compiled pass, and the band noise of a channel in a
+second thread (``workers``). With ``convolution = "fft"`` the records and the truth are
+those of the event-by-event computation, bit for bit; ``"auto"`` differs from it by
+round-off (~1e-15 of a trace's peak in float64) and gives the same float32 sample records
+(``tests/aeproc/synthesis/test_fast_synth.py``, ``tests/aeproc/synthesis/test_samples.py``;
 ``benchmarks/bench_synth.py`` measures both).
 
 Randomness: one ``numpy.random.Generator`` (from ``scene.seed`` unless given) is split
@@ -502,9 +505,11 @@ def band_noise(n: int, *, sensor: SensorSpec, fs: float, order: int,
     """Gaussian noise of expected rms ``sensor.noise_rms_V`` in the sensor's band (V).
 
     White noise through the sensor's causal Butterworth band, divided by the filter's
-    rms gain √Σh² (h its impulse response), so that the expected rms is exact.
+    rms gain √Σh² (h its impulse response), so that the expected rms is exact. The band
+    filter is ``scipy.signal.sosfilt``'s recursion, compiled and in place
+    (:func:`aeproc.synthesis._conv_kernels.sosfilt_inplace`: the same samples).
     """
-    from scipy.signal import sosfilt
+    from aeproc.synthesis._conv_kernels import sosfilt_inplace
 
     white = rng.standard_normal(n)
     sos = sw.band_sos(sensor.band_Hz, fs=fs, order=order)
@@ -512,8 +517,10 @@ def band_noise(n: int, *, sensor: SensorSpec, fs: float, order: int,
         return sensor.noise_rms_V * white
     imp = np.zeros(1 << 16)
     imp[0] = 1.0
-    gain = math.sqrt(float(np.sum(sosfilt(sos, imp) ** 2)))
-    return sosfilt(sos, white) * (sensor.noise_rms_V / gain)
+    gain = math.sqrt(float(np.sum(sosfilt_inplace(sos, imp) ** 2)))
+    out = sosfilt_inplace(sos, white)
+    out *= sensor.noise_rms_V / gain  # in place: the same products
+    return out
 
 
 # --------------------------------------------------------------------------- stream
@@ -524,9 +531,13 @@ def _trace(scene: Scene, sensor: SensorSpec, data: np.ndarray) -> Any:
 
     from aeproc.io._common import aeproc_meta
 
-    if sensor.lsb_V > 0:
-        data = np.round(data / sensor.lsb_V) * sensor.lsb_V
-    data = data.astype(scene.synthesis.dtype)
+    if sensor.lsb_V > 0:  # the ADC step: (np.round(data / lsb) * lsb).astype(dtype), one pass
+        from aeproc.synthesis import _conv_kernels
+
+        data = _conv_kernels.quantized(np.ascontiguousarray(data, dtype=float),
+                                       float(sensor.lsb_V),
+                                       np.empty(data.size, dtype=scene.synthesis.dtype))
+    data = data.astype(scene.synthesis.dtype, copy=False)
     if sensor.role == "force":
         cal = {"calibration_N_per_V": sensor.calibration_N_per_V}
         gain_dB = 0.0

@@ -100,10 +100,9 @@ def _truth_rows(scene: Scene, src: pd.DataFrame, sensor: SensorSpec, waves: list
     from aeproc.core import timing
 
     fs = sensor.fs_Hz
-    peak = np.array([np.max(np.abs(w)) if w.size else 0.0 for w in waves])
     clean = _clean_hits(waves, fs=fs, threshold_V=sensor.threshold_V, hdt_s=sensor.hdt_s)
     level = sensor.noise_rms_V if sensor.noise_rms_V > 0 else sensor.threshold_V
-    span = np.array([_last_above(w, level) + 1 for w in waves], dtype=np.int64)
+    peak, span = _peak_and_span(waves, level)
     iso = _isolated(onset, span, guard=round(sensor.hdt_s * fs) + 1)
     snr = peak / sensor.noise_rms_V if sensor.noise_rms_V > 0 else np.full(peak.size, np.inf)
     trigger = np.where(clean["trigger"] >= 0, onset + clean["trigger"], -1)
@@ -139,9 +138,25 @@ def _truth_rows(scene: Scene, src: pd.DataFrame, sensor: SensorSpec, waves: list
     })
 
 
-def _last_above(w: np.ndarray, level: float) -> int:
-    idx = np.flatnonzero(np.abs(w) >= level)
-    return int(idx[-1]) if idx.size else -1
+def _peak_and_span(waves: list[np.ndarray], level: float) -> tuple[np.ndarray, np.ndarray]:
+    """Each waveform's peak ``max |w|`` (0 when empty) and span: 1 + the index of its last
+    sample with ``|w| ≥ level`` (0 when none) — computed on all waveforms at once."""
+    m = len(waves)
+    peak = np.zeros(m)
+    span = np.zeros(m, dtype=np.int64)
+    lengths = np.array([w.size for w in waves], dtype=np.int64)
+    full = np.flatnonzero(lengths > 0)
+    if full.size == 0:
+        return peak, span
+    a = np.abs(np.concatenate([waves[i] for i in full.tolist()]))
+    starts = np.concatenate([[0], np.cumsum(lengths[full])[:-1]])
+    peak[full] = np.maximum.reduceat(a, starts)
+    idx = np.flatnonzero(a >= level)
+    if idx.size:
+        seg = np.searchsorted(starts, idx, side="right") - 1
+        last = np.r_[seg[1:] != seg[:-1], True]  # the last qualifying sample of each waveform
+        span[full[seg[last]]] = idx[last] - starts[seg[last]] + 1
+    return peak, span
 
 
 def _truth_frame(scene: Scene, parts: list[pd.DataFrame]) -> pd.DataFrame:

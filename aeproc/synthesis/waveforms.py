@@ -205,6 +205,15 @@ def friction_force_rows(scene: Scene, *, rms_force_N: np.ndarray, fs: float,
 #: Complex FFT bins a batch of :meth:`SensorChain.shared_rows` holds at once (bounds memory).
 _BATCH_BINS = 1 << 21
 
+#: Rows a batch of FFTs holds at most: a batch stays in the cache (64 rows of the sample's
+#: piezo took 0.75× the time of 850, ``benchmarks/bench_synth.py``; the same bits).
+_BATCH_ROWS = 64
+
+#: ``convolution = "auto"`` takes the direct sums when their multiply-adds are at most this
+#: many times ``nfft log2 nfft`` (a direct multiply-add cost ~0.3 of that unit of the two
+#: FFTs on the benchmark machine, measured on the sample scene's batches).
+_AUTO_DIRECT_PER_FFT = 7.0
+
 
 def _fft_len(n: int) -> int:
     """``scipy.signal.fftconvolve``'s FFT length for a full convolution of ``n`` samples."""
@@ -313,7 +322,9 @@ class SensorChain:
           (compiled, :mod:`aeproc.synthesis._conv_kernels`): no FFT round-off, which
           ``"fft"`` spreads over every sample at ~1e-16 of the waveform's peak; it skips
           the ``k − 1`` samples of ``k`` that the decimation drops;
-        - ``"auto"``: per batch, whichever of the two needs fewer operations.
+        - ``"auto"`` (the scene's default): per batch, the direct sums when their
+          multiply-adds are at most :data:`_AUTO_DIRECT_PER_FFT` × ``nfft log2 nfft``, else
+          the FFTs (on the sample scene every batch takes the direct sums).
         """
         g0, g1 = self.band_kernels
         f = np.asarray(forces_N, dtype=float)[:, : self.n_model]
@@ -329,7 +340,7 @@ class SensorChain:
             n_out = len(range(0, reach, k))
             nfft = _fft_len(conv)
             if convolution == "auto":  # multiply-adds of the direct sums vs the two FFTs
-                direct = (size - 1) * n_out <= 3.0 * nfft * math.log2(nfft)
+                direct = (size - 1) * n_out <= _AUTO_DIRECT_PER_FFT * nfft * math.log2(nfft)
                 convolution = "direct" if direct else "fft"
             if convolution == "direct":
                 volts[:, :n_out] += self._direct(f[:, 1:], n_out)
@@ -352,12 +363,14 @@ class SensorChain:
         if nfft not in specs:
             specs[nfft] = fft.rfft(self.band_kernels[1], nfft)
         spec = specs[nfft]
-        step = max(1, _BATCH_BINS // spec.size)
-        parts = []
+        step = max(1, min(_BATCH_ROWS, _BATCH_BINS // spec.size))
+        out = np.empty((f1.shape[0], len(range(0, reach, self.k))))
         for i in range(0, f1.shape[0], step):
-            spec_f = fft.rfft(f1[i:i + step], nfft, axis=-1, workers=workers) * spec
-            parts.append(fft.irfft(spec_f, nfft, axis=-1, workers=workers)[:, :reach:self.k])
-        return np.concatenate(parts) if parts else np.zeros((0, len(range(0, reach, self.k))))
+            spec_f = fft.rfft(f1[i:i + step], nfft, axis=-1, workers=workers)
+            spec_f *= spec  # in place: the same products as ``rfft(...) * spec``
+            out[i:i + step] = fft.irfft(spec_f, nfft, axis=-1, workers=workers,
+                                        overwrite_x=True)[:, :reach:self.k]
+        return out
 
     @property
     def n_out(self) -> int:
@@ -405,9 +418,10 @@ def trim_rows(waveforms: np.ndarray, *, tol: float, n_full: int) -> list[np.ndar
     """:func:`trim` of each row on its own (bit for bit), as a list of arrays.
 
     ``n_full`` is the length the rows stand for (columns beyond ``waveforms.shape[1]`` are
-    zeros): a row whose cut falls there is tapered as :func:`trim` tapers it.
+    zeros): a row whose cut falls there is tapered as :func:`trim` tapers it. The rows are
+    views of one copy of ``waveforms`` (no copy per row).
     """
-    w = np.asarray(waveforms, dtype=float)
+    w = np.array(waveforms, dtype=float)
     if w.shape[0] == 0:
         return []
     a = np.abs(w)
@@ -417,7 +431,7 @@ def trim_rows(waveforms: np.ndarray, *, tol: float, n_full: int) -> list[np.ndar
     lengths = np.where(above.any(axis=1), last, 1)
     out = []
     for row, n in zip(w, lengths.tolist(), strict=True):
-        r = np.array(row[:n])
+        r = row[:n]
         if n == n_full and n >= 10:
             m = n // 10
             r[n - m:] *= 0.5 * (1.0 + np.cos(np.pi * np.arange(1, m + 1) / m))

@@ -126,9 +126,21 @@ def _event_by_event(scene, src, sensor, cache, gain, rng, workers=1):
     return waves
 
 
+def test_fft_rows_in_many_batches_equal_the_event_by_event_convolution(monkeypatch):
+    s = _scene()
+    chain = sw.SensorChain(sw.build_structure("tetrahedron", s), s.sensor("PZT"), s, "friction")
+    forces = _forces(s, chain, "friction", 5)
+    monkeypatch.setattr(sw, "_BATCH_ROWS", 2)  # batches of 2, 2 and 1 rows
+    rows = chain.shared_rows(forces, convolution="fft")
+    for f, row in zip(forces, rows, strict=True):
+        np.testing.assert_array_equal(row, chain.shared(f)[: row.size])  # same transforms
+
+
 @pytest.mark.slow
 def test_batched_waves_and_records_equal_the_event_by_event_path(monkeypatch):
-    s = _scene().updated({"scene": {"duration_s": 0.4}})
+    # convolution = "fft": the event-by-event path's transforms (the default "auto" differs
+    # from it by round-off, tested below)
+    s = _scene(convolution="fft").updated({"scene": {"duration_s": 0.4}})
     fast = sm.synth(s, workers=2)
     monkeypatch.setattr(sm, "_per_event_waves", _event_by_event)
     ref = sm.synth(s, workers=1)
@@ -142,7 +154,7 @@ def test_batched_waves_and_records_equal_the_event_by_event_path(monkeypatch):
 
 @pytest.mark.slow
 def test_direct_and_auto_records_stay_within_round_off_of_fft():
-    base = _scene(dtype="float64").updated({"scene": {"duration_s": 0.4}})
+    base = _scene(dtype="float64", convolution="fft").updated({"scene": {"duration_s": 0.4}})
     ref = sm.synth(base)
     for method in ("direct", "auto"):
         r = sm.synth(base.updated({"synthesis": {"convolution": method}}))
