@@ -7,11 +7,14 @@ Why not the ``powerlaw`` package for the fits
 ``powerlaw`` 2.0 gives the same continuous MLE and KS-minimising x_min as this module (a test
 checks they agree on a sample), but (i) one ``Fit`` of 4 000 values takes ~0.6 s, so the
 semi-parametric bootstrap p-value (hundreds of refits, which ``powerlaw`` does not offer)
-would take minutes; here the x_min scan is vectorised (suffix sums for α, chunked KS) and
-the bootstrap takes an explicit :class:`numpy.random.Generator`; (ii) its truncated
-log-normal fit can run off to μ ≈ −100, σ ≈ 9 on power-law data (an optimiser without bounds);
-(iii) its exponential λ comes from a numerical optimiser (relative error ~1e-4) where the MLE
-has a closed form. The models here are continuous (AE energies are continuous).
+would take minutes; here the x_min scan is a compiled branch and bound (α from suffix
+sums in O(1), each candidate dropped as soon as part of its tail is farther from its fit
+than the best so far: ~1 s at 10⁶ values instead of hours, the same result as the full
+scan, bit for bit) and the bootstrap takes an explicit :class:`numpy.random.Generator`;
+(ii) its truncated log-normal fit can run off to μ ≈ −100, σ ≈ 9 on power-law data (an
+optimiser without bounds); (iii) its exponential λ comes from a numerical optimiser
+(relative error ~1e-4) where the MLE has a closed form. The models here are continuous
+(AE energies are continuous).
 
 Conventions
 -----------
@@ -160,20 +163,29 @@ class PowerLawFit:
         return np.where(x >= self.xmin, p, np.nan)
 
 
+def _log_suffix(xs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``log xs`` and its suffix sums ``S[i] = Σ_{j ≥ i} log xs[j]`` (``S[n] = 0``)."""
+    lx = np.log(xs)
+    return lx, np.r_[np.cumsum(lx[::-1])[::-1], 0.0]
+
+
 def _alpha_ks(xs: np.ndarray, cand: np.ndarray, *, chunk: int = 64,
-              max_elements: int = 1 << 22) -> tuple[np.ndarray, ...]:
+              max_elements: int = 1 << 22,
+              logs: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, ...]:
     """α̂ and KS distance for tails starting at sorted indices ``cand`` of sorted ``xs``.
 
-    At most ``max_elements`` candidate × sample elements are computed at once (~200 MB of
+    The reference: every candidate over its whole tail, O(n) each. At most
+    ``max_elements`` candidate × sample elements are computed at once (~200 MB of
     temporaries whatever the catalog's size); each candidate's row is independent and its
     maximum exact, so the result does not depend on ``chunk`` or ``max_elements``.
+    ``logs``: :func:`_log_suffix` of ``xs`` when the caller has it.
     """
     n = xs.size
     chunk = max(1, min(int(chunk), int(max_elements) // max(n, 1)))
-    lx = np.log(xs)
-    suffix = np.r_[np.cumsum(lx[::-1])[::-1], 0.0]
+    lx, suffix = _log_suffix(xs) if logs is None else logs
     m = n - cand
-    alpha = 1 + m / (suffix[cand] - m * lx[cand])
+    with np.errstate(divide="ignore"):
+        alpha = 1 + m / (suffix[cand] - m * lx[cand])
     D = np.empty(cand.size)
     for lo in range(0, cand.size, chunk):
         c = cand[lo : lo + chunk]
@@ -189,10 +201,84 @@ def _alpha_ks(xs: np.ndarray, cand: np.ndarray, *, chunk: int = 64,
     return alpha, D
 
 
+#: candidates whose compiled KS distance lies within this of the smallest are re-evaluated
+#: by :func:`_alpha_ks` (numba's and NumPy's ``exp`` differ by ~1 ulp: ~1e-16 in D)
+_KS_MARGIN = 1e-10
+#: candidates of the first, coarse pass of :func:`_argmin_ks` (evenly spaced in rank)
+_KS_GRID = 64
+
+
+def _argmin_ks(
+    xs: np.ndarray, cand: np.ndarray, *, cap: float | None = None
+) -> tuple[int, float, float] | None:
+    """(k, α̂, D) of the first minimum of ``_alpha_ks(xs, cand)``'s D, the same bits.
+
+    Branch and bound (:func:`aeproc.analysis._stats_kernels.scan`): a coarse grid of
+    candidates first, then the rest, interval by interval from the grid's best, each dropped
+    as soon as part of its tail shows a larger distance than the best so far; the
+    candidates left within ``_KS_MARGIN`` of the smallest are re-evaluated with
+    :func:`_alpha_ks`, whose first minimum is returned. With ``cap`` (the caller only
+    compares the minimum with ``cap``): ``None`` when every distance exceeds
+    ``cap + _KS_MARGIN``; the compiled minimum (to round-off) when it is below
+    ``cap − _KS_MARGIN``; else as without ``cap``, or a candidate whose distance exceeds it.
+    """
+    from aeproc.analysis import _stats_kernels
+
+    n = xs.size
+    lx, suffix = _log_suffix(xs)
+    m = n - cand
+    with np.errstate(divide="ignore"):
+        alpha = 1 + m / (suffix[cand] - m * lx[cand])
+    inf = np.flatnonzero(np.isinf(alpha))
+    if inf.size:
+        # a tail of one repeated value: α̂ = ∞, D = NaN (exp(−∞·0)) in _alpha_ks, and
+        # np.argmin returns the first NaN
+        k = int(inf[0])
+        a, d = _alpha_ks(xs, cand[k : k + 1], logs=(lx, suffix))
+        return k, float(a[0]), float(d[0])
+    cand = np.ascontiguousarray(cand, dtype=np.int64)
+    dist = np.empty(cand.size)
+    done = np.zeros(cand.size, dtype=np.bool_)
+    d_star = np.inf if cap is None else float(cap)
+    pos = np.unique(np.round(np.linspace(0, cand.size - 1, min(_KS_GRID, cand.size)))
+                    .astype(np.int64))
+    d_star, hint = _stats_kernels.scan(lx, suffix, cand, pos, d_star, _KS_MARGIN, dist, done, n)
+    # the rest, interval by interval of the grid (lowest distance at either end first),
+    # each from its better end: D* falls early, so most candidates drop after a few points
+    left, right = dist[pos[:-1]], dist[pos[1:]]
+    parts = []
+    for i in np.argsort(np.minimum(left, right), kind="stable"):
+        lo, hi = pos[i] + 1, pos[i + 1]
+        if hi > lo:
+            fwd = left[i] <= right[i]
+            parts.append(np.arange(lo, hi) if fwd else np.arange(hi - 1, lo - 1, -1))
+    if parts:
+        _stats_kernels.scan(lx, suffix, cand, np.concatenate(parts), d_star, _KS_MARGIN, dist,
+                            done, hint)
+    if not done.any():
+        return None  # every distance exceeds cap + margin
+    d_min = dist[done].min()
+    if cap is not None and d_min + _KS_MARGIN < cap:
+        # below the cap beyond round-off: the compiled distance answers the caller
+        k = int(np.flatnonzero(done & (dist == d_min))[0])
+        return k, float(alpha[k]), float(d_min)
+    near = np.flatnonzero(done & (dist <= d_min + _KS_MARGIN))
+    a, Dn = _alpha_ks(xs, cand[near], logs=(lx, suffix))
+    q = int(np.argmin(Dn))
+    return int(near[q]), float(a[q]), float(Dn[q])
+
+
 def _fit(
-    xs: np.ndarray, xmin: float | None, min_tail: int, n_cand: int | None
+    xs: np.ndarray, xmin: float | None, min_tail: int, n_cand: int | None,
+    cap: float | None = None,
 ) -> tuple[float, float, int, float]:
-    """(alpha, xmin, n_tail, D) for sorted ``xs``; scan x_min when ``xmin`` is None."""
+    """(alpha, xmin, n_tail, D) for sorted ``xs``; scan x_min when ``xmin`` is None.
+
+    ``cap`` (scan only): a bound the caller compares D with (the bootstrap). The result's
+    D is then on the same side of ``cap`` as the exact one, but exact only within
+    ``_KS_MARGIN`` of it (below: the compiled D; above: any D > ``cap``, or
+    ``(nan, nan, 0, inf)`` when the scan dropped every candidate).
+    """
     n = xs.size
     if xmin is not None:
         i = int(np.searchsorted(xs, xmin, side="left"))
@@ -208,13 +294,14 @@ def _fit(
         # coarse grid evenly spaced in rank, then every candidate between the best one's
         # neighbours on that grid
         pos = np.unique(np.round(np.linspace(0, cand.size - 1, n_cand)).astype(np.int64))
-        _, Dc = _alpha_ks(xs, cand[pos])
-        q = int(np.argmin(Dc))
+        q = _argmin_ks(xs, cand[pos])[0]
         lo, hi = pos[max(q - 1, 0)], pos[min(q + 1, pos.size - 1)]
         cand = cand[lo : hi + 1]
-    a, D = _alpha_ks(xs, cand)
-    k = int(np.argmin(D))
-    return float(a[k]), float(xs[cand[k]]), int(n - cand[k]), float(D[k])
+    best = _argmin_ks(xs, cand, cap=cap)
+    if best is None:
+        return np.nan, np.nan, 0, np.inf
+    k, a, D = best
+    return a, float(xs[cand[k]]), int(n - cand[k]), D
 
 
 def fit_power_law(
@@ -238,10 +325,12 @@ def fit_power_law(
     min_tail : int
         Fewest values a candidate x_min may leave in the tail (``"ks"`` only).
     xmin_candidates : int, optional
-        Fidelity knob of the x_min scan, whose cost is O(n²): ``None`` (default, exact)
-        tries every distinct value; an integer k tries k values evenly spaced in rank, then
-        every value between the best one's grid neighbours (``benchmarks/bench_stats.py``).
-        The bootstrap refits use the same setting.
+        ``None`` (default, exact) tries every distinct value, by branch and bound (most
+        candidates are dropped after a few points of their tail: ~0.5 s at 10⁶ values,
+        with the result of the full O(n²) scan); an integer k tries k values evenly spaced
+        in rank, then every value between the best one's grid neighbours: no faster any
+        more, and it can miss the minimum (``benchmarks/bench_stats.py``). The bootstrap
+        refits use the same setting.
     n_boot : int
         Bootstrap samples for the goodness-of-fit p-value (0: skip). Its standard error is
         about √(p(1−p)/n_boot); Clauset et al. advise ≥ 2 500 for ±0.01.
@@ -279,7 +368,9 @@ def fit_power_law(
             k = rng.binomial(n_b, n_tail / n_b) if fixed is None else n_b
             tail = x0 * (1 - rng.random(k)) ** (-1 / (alpha - 1))
             sample = np.sort(np.r_[rng.choice(body, n_b - k) if n_b > k else [], tail])
-            exceed += _fit(sample, fixed, min(min_tail, sample.size), n_cand)[3] >= D
+            # cap: only whether its D reaches the data's matters
+            exceed += _fit(sample, fixed, min(min_tail, sample.size), n_cand,
+                           cap=D if np.isfinite(D) else None)[3] >= D
             if done is not None:
                 done(1)
         p = exceed / n_boot

@@ -27,7 +27,7 @@ TOML layout (every key optional)::
 
     [statistics]                    # Statistics
     gof_boot = 200
-    xmin_candidates = 400           # omit for the exact x_min scan (the default)
+    xmin_candidates = 400           # omit for the exact x_min scan (the default, as fast)
 """
 
 from __future__ import annotations
@@ -200,10 +200,12 @@ class Statistics(Settings):
     xmin_candidates : int or None
         x_min values the power-law fit tries first (≥ 3, evenly spaced in rank among the
         tail starts; then every start between the best one's neighbours): None (default)
-        tries every one, exactly as Clauset et al.; the cost of that scan
-        grows as n² (1.4 s per fit at 16 000 energies, minutes at 10⁵, hours at 10⁶, and
-        each of the ``gof_boot`` refits repeats it). A few hundred candidates gave the same
-        α and x_min in docs/performance.md's table at n ≥ 4000 (24× faster at 16 000).
+        tries every one, exactly as Clauset et al., by branch and bound (a start is dropped
+        as soon as part of its tail is farther from its fit than the best start so far),
+        with the result of the full scan, bit for bit, in ~0.5 s per fit at 10⁶ energies
+        (the full scan, O(n²): hours). A number of candidates is no faster (the same
+        compiled scan over fewer starts) and can miss the minimum (docs/performance.md):
+        it is kept for settings files written before.
     """
 
     gof_boot: int = 200
@@ -212,7 +214,8 @@ class Statistics(Settings):
     HELP: ClassVar[dict[str, str]] = {
         "gof_boot": "bootstrap refits of the power-law goodness-of-fit p-value (0 skips)",
         "xmin_candidates": "x_min values the power-law fit tries (default: every one, "
-                           "cost ~n²; a few hundred for catalogs of 10⁵ hits and more)",
+                           "exact and ~0.5 s at 10⁶ hits; a number is no faster and "
+                           "may miss the best x_min)",
     }
 
     def __post_init__(self) -> None:
