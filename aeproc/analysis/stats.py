@@ -229,13 +229,6 @@ def _argmin_ks(
     m = n - cand
     with np.errstate(divide="ignore"):
         alpha = 1 + m / (suffix[cand] - m * lx[cand])
-    inf = np.flatnonzero(np.isinf(alpha))
-    if inf.size:
-        # a tail of one repeated value: α̂ = ∞, D = NaN (exp(−∞·0)) in _alpha_ks, and
-        # np.argmin returns the first NaN
-        k = int(inf[0])
-        a, d = _alpha_ks(xs, cand[k : k + 1], logs=(lx, suffix))
-        return k, float(a[0]), float(d[0])
     cand = np.ascontiguousarray(cand, dtype=np.int64)
     dist = np.empty(cand.size)
     done = np.zeros(cand.size, dtype=np.bool_)
@@ -284,12 +277,18 @@ def _fit(
         i = int(np.searchsorted(xs, xmin, side="left"))
         if n - i < 2:
             raise AeprocError(f"xmin={xmin!r} leaves {n - i} value(s) in the tail; need ≥ 2")
+        if xs[i] == xs[-1]:
+            raise AeprocError(f"xmin={xmin!r} leaves a tail of one repeated value "
+                              f"({float(xs[-1])!r}, {n - i} times): no power law fits it; "
+                              "choose an xmin below it")
         a, D = _alpha_ks(xs, np.array([i]))
         return float(a[0]), float(xmin), n - i, float(D[0])
     first = np.flatnonzero(np.r_[True, xs[1:] > xs[:-1]])  # first index of each distinct value
-    cand = first[n - first >= min_tail]
+    # a tail must hold two distinct values: on one repeated value α̂ = ∞ and D is NaN
+    cand = first[(n - first >= min_tail) & (xs[first] < xs[-1])]
     if cand.size == 0:
-        raise AeprocError(f"{n} values leave no x_min with ≥ min_tail={min_tail} in the tail")
+        raise AeprocError(f"{n} values leave no x_min with ≥ min_tail={min_tail} values, of "
+                          "at least two distinct values, in the tail")
     if n_cand is not None and cand.size > n_cand:
         # coarse grid evenly spaced in rank, then every candidate between the best one's
         # neighbours on that grid

@@ -15,6 +15,7 @@ from hypothesis import strategies as st
 
 from aeproc.analysis import _stats_kernels, stats
 from aeproc.analysis.stats import _alpha_ks, _argmin_ks, _fit, _log_suffix, fit_power_law
+from aeproc.core.errors import AeprocError
 
 ROUND_OFF = 1e-14  # |D_numba − D_numpy|: exp round-off (see the module docstring)
 
@@ -22,12 +23,15 @@ ROUND_OFF = 1e-14  # |D_numba − D_numpy|: exp round-off (see the module docstr
 def _candidates(xs, min_tail):
     n = xs.size
     first = np.flatnonzero(np.r_[True, xs[1:] > xs[:-1]])
-    return first[n - first >= min_tail]
+    # a tail needs two distinct values (on one repeated value α̂ = ∞, D = NaN)
+    return first[(n - first >= min_tail) & (xs[first] < xs[-1])]
 
 
 def _reference(xs, min_tail):
     """The full NumPy scan: every candidate over its whole tail, np.argmin's first minimum."""
     cand = _candidates(xs, min_tail)
+    if cand.size == 0:
+        return None
     a, D = _alpha_ks(xs, cand)
     k = int(np.argmin(D))
     return float(a[k]), float(xs[cand[k]]), int(xs.size - cand[k]), float(D[k])
@@ -49,11 +53,25 @@ def _sample(family, n, seed):
     return rng.integers(1, 8, n).astype(np.float64) + 0.5  # few distinct values (no log 1 = 0)
 
 
+def _scan(xs, min_tail):
+    """``_fit``'s scan, or None where it refuses the data (no candidate tail)."""
+    try:
+        return _fit(xs, None, min_tail, None)
+    except AeprocError as err:
+        if "no x_min" not in str(err):
+            raise
+        return None
+
+
 def _same(got, ref):
-    # exact, NaN equal to NaN (a one-value tail: α = ∞, D = NaN in both)
+    # exact, bit for bit (None: no candidate on both sides)
+    if ref is None or got is None:
+        assert got is None, (got, ref)
+        assert ref is None, (got, ref)
+        return
     assert len(got) == len(ref)
     for g, r in zip(got, ref, strict=True):
-        assert g == r or (np.isnan(g) and np.isnan(r)), (got, ref)
+        assert g == r, (got, ref)
 
 
 @settings(max_examples=80, deadline=None)
@@ -62,7 +80,7 @@ def _same(got, ref):
 def test_fit_equals_the_full_numpy_scan(family, n, tail_frac, seed):
     xs = np.sort(_sample(family, n, seed))
     min_tail = max(2, min(n, round(2 + tail_frac * (n - 2))))
-    _same(_fit(xs, None, min_tail, None), _reference(xs, min_tail))
+    _same(_scan(xs, min_tail), _reference(xs, min_tail))
 
 
 @pytest.mark.parametrize("family", ["power_law", "lognormal", "mixture", "ties", "integers"])
@@ -71,7 +89,7 @@ def test_fit_equals_the_full_numpy_scan_over_seeds(family, n):
     for seed in range(3):
         xs = np.sort(_sample(family, n, seed))
         for min_tail in {2, min(50, n), n}:  # every start, the default, a single candidate
-            _same(_fit(xs, None, min_tail, None), _reference(xs, min_tail))
+            _same(_scan(xs, min_tail), _reference(xs, min_tail))
 
 
 def test_exactly_equal_minima_give_the_first():
@@ -86,15 +104,25 @@ def test_exactly_equal_minima_give_the_first():
     _same(_fit(xs, None, 2, None), ref)
 
 
-def test_a_tail_of_one_repeated_value_behaves_as_the_numpy_scan():
-    # the top value 1.0 repeated 60 times: log 1 = 0, so α̂ = 1 + 60/0 = ∞ and D = NaN there;
-    # np.argmin returns the first NaN, and so does the scan
+def test_a_tail_of_one_repeated_value_is_not_a_candidate():
+    # the top value 1.0 repeated 60 times: a tail of it alone has α̂ = 1 + 60/0 = ∞ and
+    # D = NaN, where np.argmin (the old scan) picked the first NaN. It is no candidate now:
+    # the fit is the full scan over the other starts, which all hold two distinct values.
     xs = np.r_[np.linspace(0.2, 0.9, 40), np.ones(60)]
-    ref = _reference(xs, 50)
-    assert np.isinf(ref[0])
-    assert np.isnan(ref[3])
-    assert ref[1] == 1.0
-    _same(_fit(xs, None, 50, None), ref)
+    got = _fit(xs, None, 50, None)
+    first = np.flatnonzero(np.r_[True, xs[1:] > xs[:-1]])
+    cand = first[(xs.size - first >= 50)][:-1]  # drop the start at the repeated value
+    a, D = _alpha_ks(xs, cand)
+    k = int(np.argmin(D))
+    assert got == (float(a[k]), float(xs[cand[k]]), int(xs.size - cand[k]), float(D[k]))
+    assert np.isfinite(got[0])
+    assert got[1] < 1.0
+    with pytest.raises(AeprocError, match=r"xmin=1\.0 leaves a tail of one repeated value "
+                       r"\(1\.0, 60 times\)"):
+        fit_power_law(xs, xmin=1.0)
+    with pytest.raises(AeprocError, match="60 values leave no x_min with ≥ min_tail=50 "
+                       "values, of at least two distinct values"):
+        _fit(np.ones(60), None, 50, None)
 
 
 def _kernel(xs, cand, margin):
@@ -122,7 +150,7 @@ def test_kernel_distances_equal_numpy_to_round_off(family):
     np.testing.assert_allclose(D[done], ref[done], rtol=0, atol=ROUND_OFF)
     assert np.all(D[~done] <= ref[~done] + ROUND_OFF)
     assert np.all(D[~done] > ref.min() + stats._KS_MARGIN - ROUND_OFF)
-    assert (~done).sum() > 0.5 * cand.size  # the bound does drop most candidates
+    assert (~done).sum() >= 0.5 * cand.size  # the bound drops at least half the candidates
 
 
 def test_cap_returns_none_only_above_the_minimum():
