@@ -27,7 +27,10 @@ For m < 1 the first renewal is taken in closed form, the rest converges as
 extrapolated with that order from the solves at ``step`` and ``2·step`` (default step
 λ/400: ``E[A]`` within 6e-6 of a converged solve at m = 0.5 over ε ≤ 6 λ, before 1.5e-4);
 their ``error_estimate`` comes from the extrapolations at ``step``, ``2·step``, ``4·step``
-with the observed order.
+with the observed order. Strains below 64 steps are taken from nested grids 8, 64, …
+times finer (:class:`_HeavyTail`: the error there is self-similar in ε/step, so one grid's
+extrapolation and estimate do not see it), and ``events_in_window`` and the window
+densities use the same ``H`` as ``cumulative_events``.
 For m = 1 everything is closed form (Poisson): ``h = 1/λ``, ``E[A] = λ(1 − e^{−ε/λ})``.
 """
 
@@ -165,6 +168,7 @@ class RenewalPrediction:
     error_estimate: dict
     step: float
     _grid_renewal: np.ndarray = field(repr=False)
+    _heavy_tail: _HeavyTail | None = field(default=None, repr=False)
 
     @property
     def stress_per_fiber(self) -> np.ndarray:
@@ -180,8 +184,12 @@ class RenewalPrediction:
         return self.energy_release_rate
 
     def _measure(self, x: np.ndarray) -> np.ndarray:
-        grid = np.arange(self._grid_renewal.size) * self.step
-        return np.where(x >= 0, 1.0 + np.interp(x, grid, self._grid_renewal), 0.0)
+        x = np.asarray(x, dtype=float)
+        if self._heavy_tail is not None:  # m < 1: the same H as cumulative_events
+            H = self._heavy_tail.events(np.maximum(x, 0.0))
+        else:
+            H = np.interp(x, np.arange(self._grid_renewal.size) * self.step, self._grid_renewal)
+        return np.where(x >= 0, 1.0 + H, 0.0)
 
     def _window(self, window: Any) -> tuple[float, float]:
         a, b = (float(v) for v in window)
@@ -288,6 +296,96 @@ def _observed_order_error(q1: dict, q2: dict, q4: dict) -> dict:
 _KEYS = ("mean_carried_strain", "carried_strain_std", "cumulative_events", "event_rate",
          "cumulative_energy", "energy_release_rate")
 
+#: m < 1: strains below _LEVEL_NODES steps of a grid are taken from a nested grid _LEVEL_RATIO
+#: times finer, at most _MAX_LEVELS deep: down to 64 step / 8^8 = 1e-8 λ for the default step
+#: (below that from the deepest grid, whose relative error in H − F ~ ε^{2m} is then O(1) but
+#: its absolute error < 1e-8 for m ≥ 0.5); each level costs ~20 ms, solved when first needed.
+_LEVEL_NODES, _LEVEL_RATIO, _MAX_LEVELS = 64, 8, 8
+
+
+class _HeavyTail:
+    """The m < 1 solution: closed-form first renewal (:func:`_at_strains`), Richardson
+    extrapolation of the cumulative quantities with the order 1 + m from the solves at h and
+    2h, error estimate from h, 2h, 4h (and 8h) with the observed order, on nested grids.
+
+    Near ε = 0 the grid's error is self-similar: at ε = j·h the relative error of the part
+    beyond the first renewal depends on j, not on h (36 % of ``H − F`` at the first node for
+    m = 0.5: the trapezoid rule puts half of a cell's mass of the singular ``dF`` at either
+    end), so the solves at h, 2h, 4h agree there and neither the extrapolation nor the error
+    estimate sees it (one grid: ``H`` off by 1 % at 0.0013 λ with an estimate 200× smaller,
+    the std by 20–180 %). Level ``k ≥ 1`` solves [0, (8·_LEVEL_NODES + 8) h_k] with
+    ``h_k = h / 8^k`` and answers the strains in [_LEVEL_NODES h_k, _LEVEL_NODES h_{k−1});
+    level 0 (the full grid of ``n`` steps) the strains from _LEVEL_NODES h up and ε = 0 (where
+    the cumulative quantities are 0 on every grid). Levels are solved when first needed."""
+
+    def __init__(self, w: _Weibull, E: float, step: float, n: int):
+        self.w, self.E, self.step = w, E, step
+        self.levels = [self._solves(step, n + (-n) % 8)]
+        self._remainders: dict[int, np.ndarray] = {}
+
+    def _solves(self, h: float, n: int) -> tuple[float, list]:
+        return h, [_solve(self.w, self.E, j * h, n // j) for j in (1, 2, 4, 8)]
+
+    def level_of(self, x: np.ndarray) -> np.ndarray:
+        """Index of the level that answers each strain."""
+        lev = np.zeros(x.shape, dtype=int)
+        for k in range(1, _MAX_LEVELS + 1):
+            below = (x > 0) & (x < _LEVEL_NODES * self.step / _LEVEL_RATIO ** (k - 1))
+            if not below.any():
+                break
+            lev[below] = k
+        return lev
+
+    def _ensure(self, lev: np.ndarray) -> None:
+        while len(self.levels) <= lev.max(initial=0):
+            self.levels.append(self._solves(self.step / _LEVEL_RATIO ** len(self.levels),
+                                            8 * _LEVEL_NODES + 8))
+
+    def _level_at(self, k: int, x: np.ndarray) -> tuple[dict, dict]:
+        h, sols = self.levels[k]
+        q = [_at_strains(x, s, self.w, self.E, j * h)
+             for s, j in zip(sols, (1, 2, 4, 8), strict=True)]
+        # cumulative quantities: the error C h^(1+m) removed from the solves at h and 2h
+        # (measured order 1.3, 1.5, 1.7 at m = 0.3, 0.5, 0.7), what remains estimated from
+        # the extrapolations at h, 2h and 4h; the others: the solve at h, estimated likewise
+        r = [_extrapolated(q[i], q[i + 1], 1.0 + self.w.m) for i in range(3)]
+        err = _observed_order_error(*r)
+        raw = _observed_order_error(*q[:3])
+        err.update({key: raw[key] for key in _KEYS if key not in _CUMULATIVE})
+        return r[0], err
+
+    def at(self, x: np.ndarray) -> tuple[dict, dict]:
+        """The quantities at ``x`` and their error estimate (the largest over the levels)."""
+        lev = self.level_of(x)
+        self._ensure(lev)
+        out = {k: np.zeros(x.shape) for k in _KEYS}
+        err = dict.fromkeys(_KEYS, 0.0)
+        for k in range(len(self.levels)):
+            sel = lev == k
+            if k > 0 and not sel.any():
+                continue
+            q, e = self._level_at(k, x[sel])
+            for key in _KEYS:
+                out[key][sel] = q[key]
+                err[key] = max(err[key], e[key])
+        return out, err
+
+    def events(self, x: np.ndarray) -> np.ndarray:
+        """``cumulative_events`` at ``x`` as :meth:`at` gives it, cheaply: F plus the
+        extrapolated remainder at the level's nodes, interpolated (linear interpolation on
+        the coarse grid is linear on the fine one, so this is the same up to round-off)."""
+        lev = self.level_of(x)
+        self._ensure(lev)
+        H = np.zeros(x.shape)
+        for k in np.unique(lev):
+            nodes = np.arange(self.levels[k][1][0]["H"].size) * self.levels[k][0]
+            if k not in self._remainders:
+                self._remainders[k] = (self._level_at(k, nodes)[0]["cumulative_events"]
+                                       - self.w.cdf(nodes))
+            sel = lev == k
+            H[sel] = self.w.cdf(x[sel]) + np.interp(x[sel], nodes, self._remainders[k])
+        return H
+
 
 def renewal(*, m: float, lam: float, E: float = 1.0, strain: Any,
             step: float | None = None) -> RenewalPrediction:
@@ -305,7 +403,8 @@ def renewal(*, m: float, lam: float, E: float = 1.0, strain: Any,
         Grid spacing of the solver (fidelity knob; error ∝ step² for m ≥ 1). Default
         ``λ / (200 m)`` for m ≥ 1 (below 1e-5 absolute in ``mean_carried_strain`` for
         m = 2) and ``λ / 400`` for m < 1 (extrapolated, below 1e-5 λ in
-        ``mean_carried_strain`` for 0.5 ≤ m < 1 over ε ≤ 6 λ; ~0.04 s).
+        ``mean_carried_strain`` for 0.5 ≤ m < 1 over ε ≤ 6 λ; near 0, down to 1e-8 λ,
+        relative ≤ 1e-5 in H, E[A], U and ≤ 2e-4 in the std; ~0.07 s).
 
     Returns
     -------
@@ -331,19 +430,11 @@ def renewal(*, m: float, lam: float, E: float = 1.0, strain: Any,
     n = max(int(np.ceil(end / step)) + 2, 4)
     n += n % 2  # so that the coarse grid (2·step) hits the same end point
     w = _Weibull(m, lam)
-    if m < 1.0:  # singular density at 0: closed-form first renewal, extrapolation
-        n += (-n) % 8
-        fine = _solve(w, E, step, n)
-        q = [_at_strains(eps, fine, w, E, step)] + [
-            _at_strains(eps, _solve(w, E, k * step, n // k), w, E, k * step) for k in (2, 4, 8)]
-        # cumulative quantities: the error C step^(1+m) removed from the solves at h and 2h
-        # (measured order 1.3, 1.5, 1.7 at m = 0.3, 0.5, 0.7), what remains estimated from
-        # the extrapolations at h, 2h and 4h; the others: the solve at h, estimated likewise
-        r = [_extrapolated(q[i], q[i + 1], 1.0 + m) for i in range(3)]
-        out = r[0]
-        err = _observed_order_error(*r)
-        raw = _observed_order_error(*q[:3])
-        err.update({k: raw[k] for k in _KEYS if k not in _CUMULATIVE})
+    heavy = None
+    if m < 1.0:  # singular density at 0: closed-form first renewal, extrapolation, levels
+        heavy = _HeavyTail(w, E, step, n)
+        out, err = heavy.at(eps)
+        fine = heavy.levels[0][1][0]
     else:
         fine = _solve(w, E, step, n)
         coarse = _solve(w, E, 2.0 * step, n // 2)
@@ -356,5 +447,5 @@ def renewal(*, m: float, lam: float, E: float = 1.0, strain: Any,
         m=m, lam=lam, E=E, strain=eps, mean_stress=E * out["mean_carried_strain"],
         asymptotic_energy_release_rate=0.5 * E * weibull_moment(2, m=m, lam=lam)
         / weibull_moment(1, m=m, lam=lam),
-        error_estimate=err, step=step, _grid_renewal=fine["H"], **out,
+        error_estimate=err, step=step, _grid_renewal=fine["H"], _heavy_tail=heavy, **out,
     )

@@ -199,22 +199,26 @@ def test_heavy_tail_error_estimate_is_honest(m):
 
 @pytest.mark.parametrize("m", [0.5, 0.7, 0.9])
 def test_heavy_tail_default_step_accurate(m):
-    # The default for m < 1 (step λ/400, Richardson extrapolation with the order 1 + m of the
-    # singular first renewal) against a converged reference that does not extrapolate: the
-    # plain trapezoid solve at λ/12 800 (32× finer), whose own error, from its observed order
-    # 1 + m, is ≤ 3e-7 in E[A] at m = 0.5. Strains on and between the nodes over [0, 6 λ].
-    from models.shear_zone.renewal import _at_strains, _solve, _Weibull
+    # The default for m < 1 (step λ/400, closed-form first renewal, Richardson extrapolation
+    # with the order 1 + m, nested grids near 0) against a reference that uses none of these:
+    # the plain trapezoid solve at λ/12 800 (32× finer) read at its own nodes (no
+    # interpolation), whose scheme is checked node for node against naive loops in
+    # test_renewal_mutants.py; its own error, from its observed order 1 + m, is ≤ 3e-7 λ in
+    # E[A] at m = 0.5. Strains on the default's nodes and between them over [0, 6 λ].
+    from models.shear_zone.renewal import _solve, _Weibull
 
     lam, E = 1.3, 2.0
-    eps = lam * np.r_[np.linspace(0.0, 6.0, 241), np.linspace(1.3e-3, 5.9977, 97)]
+    h = lam / 12_800
+    # fine-grid nodes: every 32nd is a default node, the others lie between default nodes
+    idx = np.r_[np.arange(0, 76_801, 320), np.arange(17, 76_800, 791)]
+    eps = idx * h
     p = renewal(m=m, lam=lam, E=E, strain=eps)
     assert p.step == lam / 400
-    h = lam / 12_800
-    w = _Weibull(m, lam)
-    ref = _at_strains(eps, _solve(w, E, h, int(np.ceil(eps.max() / h)) + 2), w, E, h)
+    ref = _solve(_Weibull(m, lam), E, h, int(idx.max()) + 2)["mean_carried_strain"][idx]
     # 1e-5 λ E: the accuracy promised for the mean stress per fiber (docs/accuracy.md);
-    # measured 5.9e-6 (m = 0.5), 1.9e-6 (0.7), 1.0e-6 (0.9) in units of λ E
-    err = np.abs(p.mean_stress - E * ref["mean_carried_strain"]).max()
+    # measured 9.7e-7 (m = 0.5), 4.8e-7 (0.7), 3.1e-7 (0.9) in units of λ E, the reference's
+    # own error included (5.9e-6, 1.9e-6, 1.0e-6 before the nested grids near 0)
+    err = np.abs(p.mean_stress - E * ref).max()
     assert err <= 1e-5 * lam * E, err
     # and the estimate does not understate it (the reference's ≤ 3e-7 λ E is allowed for)
     assert err <= p.error_estimate["mean_stress"] + 3e-7 * lam * E

@@ -19,20 +19,13 @@ from models.shear_zone.renewal import (
     _Weibull,
     renewal,
 )
+from tests.models.shear_zone.test_renewal_independent import _naive_renewal_type
 
 
 def _naive_renewal_function(F: np.ndarray) -> np.ndarray:
     """The renewal equation H(ε) = F(ε) + ∫₀^ε H(ε − s) dF(s) by the Riemann–Stieltjes
-    trapezoid rule, written out node by node: with ΔF_j = F_j − F_{j−1},
-    H_n = F_n + Σ_{j=1}^{n} ½ (H_{n−j} + H_{n−j+1}) ΔF_j, solved for H_n (j = 1 holds H_n)."""
-    n = F.size
-    H = np.zeros(n)
-    dF = np.diff(F)  # dF[j − 1] = ΔF_j
-    for k in range(1, n):
-        j = np.arange(2, k + 1)
-        rest = np.sum(0.5 * (H[k - j] + H[k - j + 1]) * dF[j - 1])
-        H[k] = (F[k] + 0.5 * dF[0] * H[k - 1] + rest) / (1.0 - 0.5 * dF[0])
-    return H
+    trapezoid rule, written out node by node (the renewal-type equation with z = F)."""
+    return _naive_renewal_type(F, F)
 
 
 @pytest.mark.parametrize("m", [0.6, 2.0])
@@ -132,6 +125,17 @@ def test_error_estimate_is_the_richardson_difference_of_two_solves(m):
         assert p.error_estimate[k] == pytest.approx(ref, rel=1e-9), k
     assert p.error_estimate["mean_stress"] == pytest.approx(
         E * p.error_estimate["mean_carried_strain"], rel=1e-14)
+    # the coarse grid must reach one coarse step beyond every strain (central rates there, as
+    # in the independent coarse solve): the largest strain at an odd number of steps, 25, where
+    # n = 27 nodes become 28; and strains within two steps of 0, where the coarse grid has 3
+    # nodes (its rate still second order at the ends). The rates: the others do not use the
+    # grid's ends.
+    for pts in (step * np.array([10.0, 16.0, 25.0]), np.array([0.0])):
+        p = renewal(m=m, lam=lam, E=E, strain=pts, step=step)
+        c = renewal(m=m, lam=lam, E=E, strain=pts, step=2 * step)
+        for k in ("event_rate", "energy_release_rate"):
+            ref = np.max(np.abs(getattr(p, k) - getattr(c, k))) / 3.0
+            assert p.error_estimate[k] == pytest.approx(ref, rel=1e-9, abs=1e-15), (k, pts)
     # no strains: no error (also for m < 1, whose estimate has its own code)
     for mm in (m, 0.6):
         empty = renewal(m=mm, lam=lam, E=E, strain=[], step=step)
@@ -139,13 +143,12 @@ def test_error_estimate_is_the_richardson_difference_of_two_solves(m):
         assert all(v == 0.0 for v in empty.error_estimate.values())
 
 
-@pytest.mark.parametrize("m", [1.0, 2.0])
+@pytest.mark.parametrize("m", [0.5, 1.0, 2.0])
 def test_events_in_window_is_the_difference_of_the_renewal_function(m):
     # H(b) − H(a) from the cumulative events at the same strains, a = 0 included (M(0) = 1 +
-    # H(0) = 1: the start counts once on both sides). 1e-12: the same grid values interpolated,
-    # round-off only. (Not for m < 1: there cumulative_events is extrapolated and corrected
-    # near 0, the window count uses the fine solve's grid: they differ by ~1e-4, see
-    # docs/mutation.md.)
+    # H(0) = 1: the start counts once on both sides). 1e-12: the same values (m ≥ 1: the grid
+    # interpolated; m < 1: the same extrapolated evaluation, which the window count used not
+    # to share: they differed by ~1e-4), round-off only.
     lam = 1.0
     pts = np.array([0.0, 0.37, 1.0, 2.05, 3.0])
     p = renewal(m=m, lam=lam, strain=pts)
@@ -253,8 +256,7 @@ def test_heavy_tail_default_against_a_converged_plain_solve(m):
     # [0.05 λ, 2.5 λ] at nodes and between them (ε = 0: the fine grid's one-sided rate of the
     # singular h is not a reference), the last strain off the coarse grids (n rounded
     # up to a multiple of 8 so that the solves at 2, 4, 8 steps reach it). E = 2, λ = 0.9.
-    # (Below ~0.05 λ the test_renewal.py bounds apply; there the extrapolated H is off by up to
-    # 1e-4 between the first nodes at m = 0.5: docs/mutation.md.)
+    # (Below ~0.05 λ: test_renewal_independent.py.)
     # Tolerances, measured (m = 0.5 / 0.8) against the reference: E[A] 7.7e-7 / 1.5e-7 → 3e-6 λ;
     # H 1.3e-6 / 3.9e-7 → 5e-6; U 2.6e-7 / 2.1e-7 → 1e-6 E λ²; std 2.4e-6 / 1.7e-6 → 1e-5 λ;
     # the rates (not extrapolated; the event rate is singular at ε = 0, the energy rate's end is
@@ -283,8 +285,8 @@ def test_heavy_tail_below_the_first_nodes_against_a_fine_plain_solve(m):
     # closed-form first renewal carries the result, against the plain solve at λ/51 200 (its
     # own relative error there, from the solve at λ/25 600: ≤ 1.3e-4). Measured relative
     # errors (m = 0.5 / 0.8): E[A] < 0.05 / 1.6e-3, H < 0.05 / 1e-3, U ≤ 0.1 / < 0.05, the
-    # energy rate ≤ 0.1 / < 0.05 → 0.25 for all. (The std is not checked here: off by up to
-    # 180 % at 0.0005 λ, docs/mutation.md.)
+    # energy rate ≤ 0.1 / < 0.05 → 0.25 for all. (The std, and tighter bounds against a
+    # reference on the strain's own scale: test_renewal_independent.py.)
     lam, E = 0.9, 2.0
     eps = lam * np.array([0.0005, 0.0013, 0.0031, 0.0071, 0.013])
     p = renewal(m=m, lam=lam, E=E, strain=eps)
@@ -307,3 +309,17 @@ def test_rates_at_zero_strain():
     p2 = renewal(m=2.0, lam=lam, strain=[0.0, 1.0])
     assert abs(p2.event_rate[0]) <= 1e-6
     assert abs(p2.energy_release_rate[0]) <= 1e-6
+
+
+def test_threshold_density_at_zero_warns_nothing():
+    # For m < 1 the Weibull density t^(m−1) is infinite at t = 0, where the module returns 0
+    # (no mass at a point): that must not emit a RuntimeWarning (division by zero in
+    # 0^(m−1)) on the user's console. Warnings as errors.
+    import warnings
+
+    w = _Weibull(0.5, 1.0)
+    p = renewal(m=0.5, lam=1.0, strain=[2.0])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        np.testing.assert_array_equal(w.pdf([0.0, -1.0]), [0.0, 0.0])
+        assert p.threshold_pdf([0.0], window=(0.5, 1.0))[0] == 0.0
