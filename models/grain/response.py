@@ -87,9 +87,14 @@ class FFTOptions:
     Parameters
     ----------
     wraparound : {"pad", "raise"}
-        ``"pad"``: zero-pad internally until the slowest contributing mode's envelope has
-        decayed by ``ringdown_tol`` (:func:`ringdown_samples`); ``"raise"``: raise, naming
-        the record length needed.
+        ``"pad"``: zero-pad the record internally by the slowest contributing mode's
+        ring-down, the samples its envelope takes to decay by ``ringdown_tol``
+        (:func:`ringdown_samples`). ``"raise"``: no padding; the record itself must hold
+        that ring-down after the input ends — ``n ≥ end + ringdown_samples(...)``, where
+        ``end`` is one past the force's last non-zero sample (:func:`respond`; an all-zero
+        force needs nothing) or the first sample at or after the pulse's end
+        ``ceil(T · fs)`` (:func:`half_sine_response`) — else it raises, naming the record
+        length needed (a record of that length, the force zero-padded, is accepted).
     ringdown_tol : float
         Envelope decay counted as rung down, > 0.
     max_samples : int
@@ -97,8 +102,8 @@ class FFTOptions:
         about 0.9 GB of temporaries at ~52 bytes per sample). A record that needs more
         (tiny damping rings down slowly: ζ = 1e-6 needs ~10⁹ samples at 2 MHz) raises
         before anything is allocated, giving the length and memory it would need; the
-        modal method needs no padding. A record longer than ``max_samples`` that needs no
-        padding is computed as asked.
+        modal method needs no padding. ``"raise"`` pads nothing, so a record that holds
+        its ring-down is computed as asked, also one longer than ``max_samples``.
 
     Examples
     --------
@@ -515,20 +520,30 @@ def ringdown_samples(structure, *, fs: float, tol: float = 1e-8, input_dof=None,
     return math.ceil(math.log(1.0 / tol) / (np.min(c) / 2.0) * fs)
 
 
-def _fft_lengths(structure, n: int, fs: float, fft: FFTOptions, input_dof, output_dof) -> int:
-    need = n + ringdown_samples(structure, fs=fs, tol=fft.ringdown_tol, input_dof=input_dof,
-                                output_dof=output_dof)
-    if fft.wraparound == "raise" and n < need:
-        raise ValueError(
-            f"the record of {n} samples is shorter than the response's ring-down: the FFT "
-            f"would wrap around; give at least {need} samples ({need / fs:.4g} s) or use "
-            "FFTOptions(wraparound='pad')"
-        )
+def _fft_lengths(structure, n: int, fs: float, fft: FFTOptions, input_dof, output_dof, *,
+                 end: int) -> int:
+    """FFT length for a record of ``n`` samples whose input is zero from sample ``end`` on.
+
+    ``"pad"``: the next fast length ≥ ``n`` + the ring-down (at most ``fft.max_samples``).
+    ``"raise"``: the next fast length ≥ ``n``, if the record holds the ring-down after the
+    input, ``n ≥ end + ring-down`` (``end = 0``, no input: nothing to ring down).
+    """
+    ring = ringdown_samples(structure, fs=fs, tol=fft.ringdown_tol, input_dof=input_dof,
+                            output_dof=output_dof)
     from scipy.fft import next_fast_len
 
-    if fft.wraparound == "raise" or need <= n:
-        return next_fast_len(n, real=True)
-    padded = next_fast_len(need, real=True)
+    if fft.wraparound == "raise":
+        need = end + ring if end > 0 else 0
+        if n < need:
+            raise ValueError(
+                f"FFTOptions(wraparound='raise'): the record of {n} samples is shorter than "
+                f"the input ({end} samples) plus the response's ring-down ({ring} samples to "
+                f"decay by ringdown_tol={fft.ringdown_tol:g}): the FFT would wrap around; "
+                f"give at least {need} samples ({need / fs:.4g} s) or use "
+                "FFTOptions(wraparound='pad')"
+            )
+        return next_fast_len(max(n, 1), real=True)  # an empty record: a 1-point FFT
+    padded = next_fast_len(n + ring, real=True)
     if padded > fft.max_samples:
         raise ValueError(
             f"FFTOptions(wraparound='pad') would pad the record of {n} samples to {padded} "
@@ -541,14 +556,15 @@ def _fft_lengths(structure, n: int, fs: float, fft: FFTOptions, input_dof, outpu
     return padded
 
 
-def _fft_response(structure, spectrum_fn, *, n, fs, input_dof, output_dof, quantity,
+def _fft_response(structure, spectrum_fn, *, n, end, fs, input_dof, output_dof, quantity,
                   n_modes, fft: FFTOptions):
     """First ``n`` samples of irfft(spectrum · FRF) on a grid padded past the ring-down.
 
     ``spectrum_fn(N, f)`` gives the force's Fourier transform (N·s) on the rfft grid of
     length ``N``; the product with the FRF is the response's transform, ×fs for the DFT.
+    The force is zero from sample ``end`` on (:func:`_fft_lengths`).
     """
-    N = _fft_lengths(structure, n, fs, fft, input_dof, output_dof)
+    N = _fft_lengths(structure, n, fs, fft, input_dof, output_dof, end=end)
     f = np.fft.rfftfreq(N, d=1.0 / fs)
     H = frf(structure, f, input_dof=input_dof, output_dof=output_dof,
             kind=_KIND_OF[quantity], n_modes=n_modes)
@@ -618,7 +634,9 @@ def respond(
     def spec(N, f):
         return np.fft.rfft(x, n=N) / fs
 
-    y = _fft_response(structure, spec, n=n, fs=fs, input_dof=input_dof,
+    nonzero = np.flatnonzero(x)
+    end = int(nonzero[-1]) + 1 if nonzero.size else 0  # the force is 0 from sample `end` on
+    y = _fft_response(structure, spec, n=n, end=end, fs=fs, input_dof=input_dof,
                       output_dof=output_dof, quantity=quantity, n_modes=n_modes, fft=fft)
     _warn_alias(om, g, fs, dropped_share=_dropped_share(
         om, c, g, fs, y, lambda gl: _mt.piecewise_linear(om, c, gl, x, 1.0 / fs, quantity)))
@@ -701,7 +719,7 @@ def half_sine_response(
     def spec(N, f):
         return half_sine_spectrum(f, duration_s=T, peak_force_N=F0)
 
-    y = _fft_response(structure, spec, n=n, fs=fs, input_dof=input_dof,
+    y = _fft_response(structure, spec, n=n, end=math.ceil(T * fs), fs=fs, input_dof=input_dof,
                       output_dof=output_dof, quantity=quantity, n_modes=n_modes, fft=fft)
     _warn_alias(om, g, fs, dropped_share=_dropped_share(
         om, c, g, fs, y, lambda gl: _mt.half_sine(om, c, gl, F0, T, 1.0 / fs, n, quantity)))

@@ -243,12 +243,18 @@ def test_fft_lengths_pad_to_the_contributing_ringdown():
     need = 300 + ringdown_samples(s, fs=fs, tol=1e-4, input_dof=zz[0], output_dof=zz[1])
     assert need != 300 + ringdown_samples(s, fs=fs, tol=1e-4)  # the DOFs matter here
     assert need != 300 + ringdown_samples(s, fs=fs, input_dof=zz[0], output_dof=zz[1])
-    assert _fft_lengths(s, 300, fs, opts, *zz) == next_fast_len(need, real=True)
-    # "raise": the message gives the length needed, in samples and seconds
+    # "pad" pads by the whole ring-down, wherever the input ends
+    for end in (0, 1, 300):
+        assert _fft_lengths(s, 300, fs, opts, *zz, end=end) == next_fast_len(need, real=True)
+    # "raise": the message gives the length needed, in samples and seconds: the input's
+    # end plus the ring-down
     exact = FFTOptions(ringdown_tol=1e-4, wraparound="raise")
-    _raises(f"the record of 300 samples is shorter than the response's ring-down: the FFT "
-            f"would wrap around; give at least {need} samples ({need / fs:.4g} s) or use "
-            "FFTOptions(wraparound='pad')", _fft_lengths, s, 300, fs, exact, *zz)
+    ring = need - 300
+    _raises(f"FFTOptions(wraparound='raise'): the record of 300 samples is shorter than the "
+            f"input (7 samples) plus the response's ring-down ({ring} samples to decay by "
+            f"ringdown_tol=0.0001): the FFT would wrap around; give at least {7 + ring} "
+            f"samples ({(7 + ring) / fs:.4g} s) or use FFTOptions(wraparound='pad')",
+            _fft_lengths, s, 300, fs, exact, *zz, end=7)
     # padding above max_samples: the length, duration and memory it would take
     padded = next_fast_len(need, real=True)
     lim = FFTOptions(ringdown_tol=1e-4, max_samples=padded - 1)
@@ -257,25 +263,89 @@ def test_fft_lengths_pad_to_the_contributing_ringdown():
             f"samples ({padded / fs:.4g} s, ~{gib:.3g} GiB) for the slowest mode to ring "
             f"down, above max_samples={padded - 1}; use method='modal' (exact, no padding), "
             "raise FFTOptions(max_samples=...) or ringdown_tol, or add damping",
-            _fft_lengths, s, 300, fs, lim, *zz)
+            _fft_lengths, s, 300, fs, lim, *zz, end=1)
 
 
-@pytest.mark.xfail(strict=True, reason="bug: need = n + ring-down > n always, so "
-                   "wraparound='raise' raises for every record, even one of the length its "
-                   "message asks for (found by mutation testing, not fixed)")
 def test_fft_raise_accepts_the_record_length_it_asks_for():
+    # "raise" asks for the input's end plus the ring-down; the record zero-padded to that
+    # length is accepted (it failed for every record before the fix: need = n + ring-down)
     from models.grain.structures import ModalDamping
 
     s = force_chain(5, contact_force_N=0.1, damping=ModalDamping(0.05))
-    kw = dict(fs=1e6, input_dof=(2, "z"), output_dof=(1, "z"), method="fft",
-              fft=FFTOptions(wraparound="raise"))
+    kw = dict(fs=1e6, input_dof=(2, "z"), output_dof=(1, "z"), method="fft")
+    raising = FFTOptions(wraparound="raise")
     x = np.zeros(50)
-    x[1] = 1.0
+    x[:40] = np.hanning(42)[1:-1]  # a smooth force, non-zero up to sample 39
     with pytest.raises(ValueError, match="give at least") as err:
-        respond(s, x, **kw)
+        respond(s, x, **kw, fft=raising)
     asked = int(str(err.value).split("give at least ")[1].split()[0])
-    y = respond(s, np.concatenate([x, np.zeros(asked - 50)]), **kw)
+    ring = ringdown_samples(s, fs=1e6, input_dof=(2, "z"), output_dof=(1, "z"))
+    assert asked == 40 + ring  # one past the last non-zero sample, plus the ring-down
+    long = np.concatenate([x, np.zeros(asked - 50)])
+    y = respond(s, long, **kw, fft=raising)
     assert y.size == asked
+    # the same response as the padded FFT: the record's end is rung down to ringdown_tol =
+    # 1e-8 of the envelope, so what wraps around is ~1e-8 of the peak (bound 1e-7: a few
+    # modes' envelopes; measured 6e-9; the padded FFT and the exact recursion differ by
+    # 2e-3, the band-limited reading of the force)
+    pad = respond(s, long, **kw)
+    assert np.max(np.abs(y - pad)) <= 1e-7 * np.max(np.abs(pad))
+    # one sample shorter is refused
+    with pytest.raises(ValueError, match=f"give at least {asked} samples"):
+        respond(s, long[:-1], **kw, fft=raising)
+
+
+def test_fft_raise_refuses_a_short_record_naming_the_option_and_what_it_needs():
+    from models.grain.structures import ModalDamping
+
+    s = force_chain(5, contact_force_N=0.1, damping=ModalDamping(0.05))
+    fs, io = 1e6, dict(input_dof=(2, "z"), output_dof=(1, "z"))
+    raising = FFTOptions(wraparound="raise", ringdown_tol=1e-6)
+    ring = ringdown_samples(s, fs=fs, tol=1e-6, **io)
+    # ceil(ln(1e6) / (ζ ω_1) · fs), the slowest axial mode (closed form, as ringdown_samples)
+    m = s.modes()
+    axial = np.abs(m.shapes[s.dof(1, "z")] * m.shapes[s.dof(2, "z")]) > 1e-12
+    assert ring == math.ceil(math.log(1e6) / np.min(m.damping_per_s[axial] / 2) * fs)
+    x = np.zeros(ring)
+    x[:40] = np.hanning(42)[1:-1]  # the force ends at sample 39: it needs 40 + ring samples
+    need = 40 + ring
+    msg = (f"FFTOptions(wraparound='raise'): the record of {ring} samples is shorter than the "
+           f"input (40 samples) plus the response's ring-down ({ring} samples to decay by "
+           f"ringdown_tol=1e-06): the FFT would wrap around; give at least {need} samples "
+           f"({need / fs:.4g} s) or use FFTOptions(wraparound='pad')")
+    with pytest.raises(ValueError, match="^" + re.escape(msg) + "$"):
+        respond(s, x, fs=fs, method="fft", fft=raising, **io)
+    # the half-sine pulse ends at T: ceil(T fs) samples of input (T = 20.5 samples here)
+    pulse = HalfSinePulse(20.5 / fs, peak_force_N=1e-3)
+    need = 21 + ring
+    with pytest.raises(ValueError, match=re.escape(
+            f"the record of {need - 1} samples is shorter than the input (21 samples)")):
+        half_sine_response(s, pulse=pulse, fs=fs, n_samples=need - 1, method="fft",
+                           fft=raising, **io)
+    y = half_sine_response(s, pulse=pulse, fs=fs, n_samples=need, method="fft", fft=raising,
+                           **io)
+    exact = half_sine_response(s, pulse=pulse, fs=fs, n_samples=need, **io)
+    # 1e-5 of the peak: the record's end is rung down to ringdown_tol = 1e-6 of the
+    # envelope, which wraps onto its start (measured 9e-7; the padded FFT is 1.4e-7 from
+    # the exact recursion: the spectrum beyond fs/2)
+    assert np.max(np.abs(y - exact)) <= 1e-5 * np.max(np.abs(exact))
+    # no padding in "raise", so max_samples does not limit a record that holds its ring-down
+    small = FFTOptions(wraparound="raise", ringdown_tol=1e-6, max_samples=need // 2)
+    assert half_sine_response(s, pulse=pulse, fs=fs, n_samples=need, method="fft",
+                              fft=small, **io).size == need
+    # an impulse in the first sample (end = 1) needs 1 + ring samples; one sample fewer fails
+    x0 = np.zeros(ring)
+    x0[0] = 1.0
+    with pytest.raises(ValueError, match=re.escape(
+            f"the record of {ring} samples is shorter than the input (1 samples)")):
+        respond(s, x0, fs=fs, method="fft", fft=raising, **io)
+    assert respond(s, np.concatenate([x0, [0.0]]), fs=fs, method="fft", fft=raising,
+                   **io).size == ring + 1
+    # an all-zero force has nothing to ring down: any record is accepted (the zero
+    # response), also an empty one
+    z = respond(s, np.zeros(10), fs=fs, method="fft", fft=raising, **io)
+    np.testing.assert_array_equal(z, np.zeros(10))
+    assert respond(s, np.zeros(0), fs=fs, method="fft", fft=raising, **io).shape == (0,)
 
 
 def test_fft_response_on_an_odd_padded_length():
