@@ -80,6 +80,10 @@ echo "== work copy: $WORK"
 cd "$WORK"
 # numba caches compiled kernels beside the source: keep them inside the copy
 export NUMBA_CACHE_DIR="$WORK/.numba_cache"
+# one BLAS thread per mutant: with OpenBLAS's default threads the response solvers' tests took
+# ~11x the CPU (66 s wall against 4-6 s) on the 2 shared cores, and mutants ran into time-outs
+export OMP_NUM_THREADS="${OMP_NUM_THREADS:-1}" OPENBLAS_NUM_THREADS="${OPENBLAS_NUM_THREADS:-1}" \
+    MKL_NUM_THREADS="${MKL_NUM_THREADS:-1}"
 "$ROOT/.venv/bin/mutmut" run --max-children "${MUTATION_JOBS:-2}" > "$WORK/run.log" 2>&1 || {
     tail -40 "$WORK/run.log" >&2
     echo "mutation.sh: mutmut run failed (log: $WORK/run.log)" >&2
