@@ -391,14 +391,22 @@ def _setup(x: Any, windows: HitWindows, *, fs: float, sigma: Any, onset: np.ndar
     """Checked per-hit sigmas, W, the longest tail, the record length, copies of the
     trigger, peak and end arrays, and each hit's window start ``a``."""
     n_hits = len(windows)
-    sig = np.broadcast_to(np.asarray(sigma, dtype=np.float64), (n_hits,))
+    sig = np.asarray(sigma, dtype=np.float64)
+    if sig.size != 1 and sig.shape != (n_hits,):
+        raise AeprocError(f"{name}: noise sigma must be one value or one per hit ({n_hits}), "
+                          f"got shape {sig.shape}")
+    sig = np.broadcast_to(sig.reshape(()) if sig.size == 1 else sig, (n_hits,))
     if n_hits and not (np.isfinite(sig).all() and (sig >= 0).all()):
         raise AeprocError(f"{name}: noise sigma must be finite and ≥ 0, got {sig!r}")
+    onset = np.asarray(onset)
+    if onset.shape != (n_hits,):  # one value would broadcast: every window from its onset
+        raise AeprocError(f"{name}: onset must hold one sample per hit ({n_hits}), got shape "
+                          f"{onset.shape}")
     w, n_tail = tail_windows(fs)
     n = source_length(x, name=name)
     trig, peak, end = (windows.trigger.copy(), windows.peak.copy(), windows.end.copy())
     before = np.r_[np.int64(prev_end), end[:-1]]
-    a = np.minimum(np.maximum(np.maximum(np.asarray(onset) - w, before + 1), 0), trig)
+    a = np.minimum(np.maximum(np.maximum(onset - w, before + 1), 0), trig)
     return sig, w, n_tail, n, (trig, peak, end), a
 
 
