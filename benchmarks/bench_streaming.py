@@ -12,15 +12,20 @@ one second at a time straight into the file, so the generator stays bounded too.
 
 The report runs with ``--n-boot 100 --n-null 100 --gof-boot 0`` (the bootstrap and null
 realisations cost time, not memory that grows with the record: their arrays are
-realisations × bins), ``--seed 0``. ``--aeproc-path DIR`` runs the commands with another
+realisations × bins), ``--seed 0``; ``--xmin-candidates N`` adds that option (the power-law
+fit's x_min scan on N candidates instead of every energy: the exact scan's time grows with
+hits², see ``docs/performance.md``). ``--aeproc-path DIR`` runs the commands with another
 checkout's ``aeproc`` (e.g. ``git archive`` of an earlier commit) for before/after rows in
-one series.
+one series. ``--workdir DIR`` writes the records there (default: the system temporary
+folder; the 60-minute record is ~15 GB), each deleted after its rows.
 
 Columns: minutes of record; path (``lazy`` = the default memory-mapped read; ``eager``
 = the previous whole-record read, ``read_stream(lazy=False)``); peak RSS of the command's
 process (``VmHWM`` read by the process itself at exit: it starts afresh at exec, unlike
 ``ru_maxrss``, see ``_common.peak_rss_mb``); wall time; throughput in MS/s of AE samples
-(10⁶ samples of the 1 MHz channel per second of wall time); hits found. The eager path
+(10⁶ samples of the 1 MHz channel per second of wall time); hits found; the 1-minute load
+average when the run started (``os.getloadavg``: wall times of one series compare only at
+similar load; peak RSS does not depend on it). The eager path
 needs ~5 bytes of RAM per AE sample and more, so it is measured at the shortest length
 only and its growth with length is stated, not run. The file is in the page cache (it was
 just written); each command runs once (a minute-long run is long against the noise of
@@ -29,7 +34,8 @@ start-up).
 Usage::
 
     .venv/bin/python benchmarks/bench_streaming.py [--quick] [--minutes 5,20,60] [--bursts-per-s N]
-        [--commands detect,report] [--aeproc-path DIR] [--no-eager]
+        [--commands detect,report] [--aeproc-path DIR] [--no-eager] [--workdir DIR]
+        [--xmin-candidates N]
 """
 
 from __future__ import annotations
@@ -196,8 +202,10 @@ def _run(args: list[str], *, rss_file: Path, eager: bool = False,
         env["PYTHONPATH"] = os.pathsep.join([aeproc_path, env.get("PYTHONPATH", "")]).rstrip(
             os.pathsep)
     t0 = time.perf_counter()
-    proc = subprocess.run([sys.executable, "-c", runner, *args], env=env, capture_output=True,
-                          text=True, check=False)
+    # -P: no working directory at the head of sys.path (a run from a checkout would import
+    # that checkout's aeproc before the PYTHONPATH of ``aeproc_path``)
+    proc = subprocess.run([sys.executable, "-P", "-c", runner, *args], env=env,
+                          capture_output=True, text=True, check=False)
     wall = time.perf_counter() - t0
     if proc.returncode != 0:
         raise RuntimeError(f"aeproc {args[0]} failed ({proc.returncode}): {proc.stderr[-2000:]}")
@@ -218,8 +226,8 @@ def run_detect(record: Path, *, eager: bool,
     return {"rss_MB": rss, "wall_s": wall, "hits": hits}
 
 
-def run_report(toml: Path, *, aeproc_path: str | None = None,
-               stats: bool = True) -> dict[str, float]:
+def run_report(toml: Path, *, aeproc_path: str | None = None, stats: bool = True,
+               options: tuple[str, ...] = REPORT_OPTIONS) -> dict[str, float]:
     """Run ``aeproc report`` on ``toml`` in a fresh process; peak RSS, time, HF hits, jumps.
 
     ``stats=False``: the same through the API without the statistics step
@@ -227,7 +235,7 @@ def run_report(toml: Path, *, aeproc_path: str | None = None,
     import re
 
     out = toml.with_name(toml.stem + ".report.html")
-    args = (["report", str(toml), "-o", str(out), *REPORT_OPTIONS] if stats
+    args = (["report", str(toml), "-o", str(out), *options] if stats
             else [str(toml), str(out)])
     proc, wall, rss = _run(args, rss_file=toml.with_name("rss.txt"), aeproc_path=aeproc_path,
                            runner=_RUNNER if stats else _REPORT_NOSTATS_RUNNER)
@@ -256,16 +264,23 @@ def _summary(cmd: str, rss: list[float], tp: list[float], hits: list[int]) -> st
 def main(quick: bool = False, minutes: list[float] | None = None,
          rate: float = BURSTS_PER_S, eager: bool = True,
          commands: tuple[str, ...] = ("detect", "report"),
-         aeproc_path: str | None = None) -> str:
+         aeproc_path: str | None = None, workdir: str | None = None,
+         xmin_candidates: int | None = None) -> str:
     """Run the benchmark; return (and print) the markdown table.
 
     ``minutes``: record lengths (default 5, 20, 60; ``quick``: 1, 2); ``rate``: bursts/s;
     ``eager``: also run the eager path of ``detect`` at the first length; ``commands``:
     which of :data:`COMMANDS` to run; ``aeproc_path``: run them with the ``aeproc``
-    package of that folder (PYTHONPATH) instead of this checkout's.
+    package of that folder (PYTHONPATH) instead of this checkout's; ``workdir``: the folder
+    the records are written to (default the system temporary folder); ``xmin_candidates``:
+    passed to ``aeproc report`` as ``--xmin-candidates`` (None: the exact scan).
     """
     lengths = minutes or ([1.0, 2.0] if quick else [5.0, 20.0, 60.0])
-    tmp = Path(tempfile.mkdtemp(prefix="aeproc-bench-stream-"))
+    if workdir is not None:
+        Path(workdir).mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix="aeproc-bench-stream-", dir=workdir))
+    options = REPORT_OPTIONS + (("--xmin-candidates", str(xmin_candidates))
+                                if xmin_candidates is not None else ())
     rows: list[str] = []
     lazy: dict[str, tuple[list[float], list[float], list[int]]] = {
         c: ([], [], []) for c in commands}
@@ -275,16 +290,18 @@ def main(quick: bool = False, minutes: list[float] | None = None,
             need = m * 60 * (FS_HF + FS_LF + FS_FORCE) * 4 * 1.1
             if shutil.disk_usage(tmp).free < need:
                 rows.append(f"| — | {m:g} | — | not run: {need / 1e9:.1f} GB of disk needed |"
-                            " | | |")
+                            " | | | |")
                 continue
             rec = write_record(tmp / f"rec-{m:g}min.h5", m, rate=rate)
             toml = write_experiment(rec)
             for cmd in commands:
                 paths = [False, True] if cmd == "detect" and i == 0 and eager else [False]
                 for eager_path in paths:
+                    load = os.getloadavg()[0]
                     r = (run_detect(rec, eager=eager_path, aeproc_path=aeproc_path)
                          if cmd == "detect" else
-                         run_report(toml, aeproc_path=aeproc_path, stats=cmd == "report"))
+                         run_report(toml, aeproc_path=aeproc_path, stats=cmd == "report",
+                                    options=options))
                     tp = m * 60 * FS_HF / 1e6 / r["wall_s"]
                     if not eager_path:
                         for lst, v in zip(lazy[cmd], (r["rss_MB"], tp, r["hits"]), strict=True):
@@ -293,7 +310,7 @@ def main(quick: bool = False, minutes: list[float] | None = None,
                              if cmd.startswith("report") else "")
                     rows.append(f"| {cmd}{code} | {m:g} | {'eager' if eager_path else 'lazy'} | "
                                 f"{r['rss_MB']:.0f} | {r['wall_s']:.1f} | {tp:.2f} | "
-                                f"{r['hits']}{extra} |")
+                                f"{r['hits']}{extra} | {load:.1f} |")
                     print(rows[-1], flush=True)  # each row as it is measured (long runs)
             rec.unlink()
             toml.unlink()
@@ -305,14 +322,14 @@ def main(quick: bool = False, minutes: list[float] | None = None,
         "",
         f"1 MHz float32 AE channel (~{rate:g} bursts/s) + LF 40 kHz + force 1.62 kHz in aeproc"
         " HDF5 (uncompressed); `aeproc detect rec.h5 -o cat.h5` and `aeproc report exp.toml -o"
-        f" report.html {' '.join(REPORT_OPTIONS)}` in a fresh process per run, start-up and"
+        f" report.html {' '.join(options)}` in a fresh process per run, start-up and"
         " reading included; peak RSS = the process's VmHWM. `eager` = the previous"
         " whole-record read (`read_stream(lazy=False)`), run at the first length only (it"
         " needs the record in memory: ~4 bytes per AE sample and more). Hits: HF hits (the"
         " report's LF hits and jumps in brackets).",
         "",
-        "| command | minutes | path | peak RSS (MB) | wall (s) | MS/s (AE) | hits |",
-        "|---|---:|---|---:|---:|---:|---:|",
+        "| command | minutes | path | peak RSS (MB) | wall (s) | MS/s (AE) | hits | load |",
+        "|---|---:|---|---:|---:|---:|---:|---:|",
         *rows,
         "",
         *[_summary(c, *lazy[c]) for c in commands],
@@ -339,6 +356,10 @@ def _cli(argv: list[str] | None = None) -> None:
                     "detect,report")
     ap.add_argument("--aeproc-path", default=None, metavar="DIR",
                     help="run the commands with the aeproc package in DIR (before/after rows)")
+    ap.add_argument("--workdir", default=None, metavar="DIR",
+                    help="write the records under DIR (default: the system temporary folder)")
+    ap.add_argument("--xmin-candidates", type=int, default=None, metavar="N",
+                    help="pass --xmin-candidates N to aeproc report (default: the exact scan)")
     args = ap.parse_args(argv)
     lengths = [float(v) for v in args.minutes.split(",")] if args.minutes else None
     commands = tuple(c.strip() for c in args.commands.split(",") if c.strip())
@@ -346,7 +367,8 @@ def _cli(argv: list[str] | None = None) -> None:
         if c not in COMMANDS:
             ap.error(f"--commands: unknown command {c!r}; allowed: {', '.join(COMMANDS)}")
     main(quick=args.quick, minutes=lengths, rate=args.bursts_per_s, eager=not args.no_eager,
-         commands=commands, aeproc_path=args.aeproc_path)
+         commands=commands, aeproc_path=args.aeproc_path, workdir=args.workdir,
+         xmin_candidates=args.xmin_candidates)
 
 
 if __name__ == "__main__":

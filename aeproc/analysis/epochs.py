@@ -16,7 +16,13 @@ import numpy as np
 from aeproc.core.errors import AeprocError
 from models._checks import choice, finite_array, positive
 
-CHUNK = 4_000_000  # floats per working block of the null/bootstrap loops (~32 MB)
+CHUNK = 4_000_000  # floats per working block of the bootstrap and coincidence loops (~32 MB)
+#: Output values per working block of :func:`event_epochs`, :func:`trace_epochs` and the null
+#: loop of the stacks (:mod:`aeproc.analysis.stacking`). Each block makes ~8 temporaries of
+#: this size (4 MB each), so a stack's working memory stays ~40 MB however many jumps and
+#: null realisations it has; rows are computed independently, so the values do not depend
+#: on it.
+EPOCH_CHUNK = 1 << 19
 
 
 # --------------------------------------------------------------------------------------
@@ -107,7 +113,7 @@ def event_epochs(
     ref = np.asarray(references, dtype=float)
     e = np.asarray(edges, dtype=float)
     out = np.empty((ref.size, e.size - 1))
-    rows = max(1, CHUNK // e.size)
+    rows = max(1, EPOCH_CHUNK // e.size)
     for i in range(0, ref.size, rows):
         absolute = ref[i : i + rows, None] + e[None, :]
         idx = np.searchsorted(pos, absolute, side="left")
@@ -156,7 +162,7 @@ def trace_epochs(
     ref = np.asarray(references, dtype=float)
     g = np.asarray(grid, dtype=float)
     out = np.empty((ref.size, g.size))
-    rows = max(1, CHUNK // max(g.size, 1))
+    rows = max(1, EPOCH_CHUNK // max(g.size, 1))
     last = y.size - 1
     for i in range(0, ref.size, rows):
         u = (ref[i : i + rows, None] + g[None, :] - x0) / dx  # fractional sample index

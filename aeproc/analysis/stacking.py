@@ -61,9 +61,9 @@ from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 
+import aeproc.analysis.epochs as _epochs
 from aeproc.analysis._progress import tick
 from aeproc.analysis.epochs import (
-    CHUNK,
     axis_scale,
     check_references,
     event_epochs,
@@ -241,7 +241,9 @@ def _build(
         refs = null_references(references, valid=valid, exclusion=st.null_exclusion,
                                 size=(st.n_null, references.size), rng=rng, what=labels.name)
         null = np.empty((st.n_null, axis.size))
-        rows = max(1, CHUNK // max(references.size * axis.size, 1))
+        # realisations per block: their epochs (and the temporaries of event_epochs /
+        # trace_epochs) stay within EPOCH_CHUNK values, whatever the number of jumps
+        rows = max(1, _epochs.EPOCH_CHUNK // max(references.size * axis.size, 1))
         for i in range(0, st.n_null, rows):
             block = refs[i : i + rows]
             e = epochs_of(block.ravel()).reshape(block.shape[0], block.shape[1], axis.size)

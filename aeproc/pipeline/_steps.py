@@ -546,6 +546,12 @@ def energy_statistics(energies_Vs: np.ndarray, *, min_tail: int = 50, n_boot: in
             "n_tail": fit.n_tail, "ks_D": fit.ks_D, "p_value": fit.p_value, "fit": fit}
 
 
+#: Samples :func:`rms_envelope` converts to float64 at once (8 MB, and as many mapped pages
+#: of the record resident before they are released); each window's value is computed from
+#: its own samples only, so the envelope does not depend on it.
+RMS_BLOCK_SAMPLES = 1 << 20
+
+
 def rms_envelope(trace: Trace, *, window_s: float) -> Trace:
     """RMS of ``trace`` over consecutive windows of ``window_s``: a continuous AE feature.
 
@@ -572,9 +578,9 @@ def rms_envelope(trace: Trace, *, window_s: float) -> Trace:
         )
     m = trace.stats.npts // n
     env = np.empty(m)
-    # whole windows, ~2²² samples at a time (float64): a long (memory-mapped) record is
-    # never converted whole, and its pages are released after each block
-    per = max(1, (1 << 22) // n)
+    # whole windows, ~RMS_BLOCK_SAMPLES at a time (float64): a long (memory-mapped) record
+    # is never converted whole, and its pages are released after each block
+    per = max(1, RMS_BLOCK_SAMPLES // n)
     for a in range(0, m, per):
         b = min(m, a + per)
         x = np.asarray(trace.data[a * n: b * n], dtype=np.float64).reshape(b - a, n)

@@ -15,7 +15,7 @@ stress in kPa, AE amplitude in V, the paper's AE "energy" as signal strength
 from __future__ import annotations
 
 import os
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -142,15 +142,79 @@ def _x_label(rate: float | None) -> str:
     return "shear displacement (mm)" if rate else "time since record start (s)"
 
 
-def _envelope(x: np.ndarray, y: np.ndarray, n: int = _MAX_LINE_POINTS):
-    """Min/max per block so a long trace draws fast and keeps its extremes."""
+def _envelope(x_at: Callable[[np.ndarray], np.ndarray], y: np.ndarray,
+              n: int = _MAX_LINE_POINTS) -> tuple[np.ndarray, np.ndarray]:
+    """Min/max per block so a long trace draws fast and keeps its extremes.
+
+    ``x_at`` gives the x of sample indices of ``y`` (only the drawn ones are computed, so a
+    long trace's x axis is never made whole); ``y`` is read through views of its blocks.
+    """
     if y.size <= n:
-        return x, y
+        return x_at(np.arange(y.size)), np.asarray(y)
     k = int(np.ceil(y.size / (n // 2)))
     m = y.size // k * k
     yb = y[:m].reshape(-1, k)
-    xb = x[:m].reshape(-1, k)[:, 0]
+    xb = x_at(np.arange(0, m, k))
     return np.repeat(xb, 2), np.column_stack([yb.min(axis=1), yb.max(axis=1)]).ravel()
+
+
+def _trace_x(tr: Trace, origin_ns: int, rate: float | None) -> Callable[[np.ndarray], np.ndarray]:
+    """x (mm or s) of sample indices of ``tr``: its start plus ``Trace.times()`` rounded to
+    ns, the same values as for the whole ``times()`` array, for any subset of indices."""
+    t0, fs = int(tr.stats.starttime.ns), float(tr.stats.sampling_rate)
+    return lambda i: _x_of_ns(t0 + np.round(np.asarray(i) / fs * 1e9).astype(np.int64),
+                              origin_ns, rate)
+
+
+def _index_range(x_at: Callable[[np.ndarray], np.ndarray], n: int, lo: float,
+                 hi: float) -> tuple[int, int]:
+    """``(a, b)``: the samples ``a:b`` of a trace of ``n`` samples whose x lies in
+    ``[lo, hi]`` (x non-decreasing in the index), by bisection on ``x_at``."""
+    def first(pred: Callable[[float], bool]) -> int:  # first index where pred holds
+        a, b = 0, n
+        while a < b:
+            mid = (a + b) // 2
+            if pred(float(x_at(np.array([mid]))[0])):
+                b = mid
+            else:
+                a = mid + 1
+        return a
+
+    return first(lambda v: v >= lo), first(lambda v: v > hi)
+
+
+#: Fig. 7 draws at most this many stems in a panel. A panel with more hits is cut into this
+#: many equal x bins and only the largest hit of each bin is drawn, at its own position and
+#: value: the stems rise from zero, so the largest one covers the others of its bin, and at
+#: 110 dpi a bin is about a fifth of a pixel of the full-record panels. The picture is the
+#: one every stem would draw, in memory and time that do not grow with the catalog.
+MAX_STEMS = 4096
+
+
+def stem_subset(x: np.ndarray, y: np.ndarray, lo: float, hi: float,
+                n: int = MAX_STEMS) -> np.ndarray:
+    """Indices of the hits Fig. 7 draws in a panel spanning ``[lo, hi]``.
+
+    Every hit when there are at most ``n``; otherwise, in each of ``n`` equal bins of
+    ``[lo, hi]`` (hits outside go to the end bins), the first hit with the bin's largest
+    ``y`` (see :data:`MAX_STEMS`). Deterministic: no randomness.
+
+    Examples
+    --------
+    >>> stem_subset(np.array([0.1, 0.2, 0.6, 0.7]), np.array([1., 3., 2., 2.]), 0, 1,
+    ...             n=2).tolist()
+    [1, 2]
+    """
+    if x.size <= n:
+        return np.arange(x.size)
+    width = (hi - lo) / n
+    k = np.floor((x - lo) / width) if width > 0 else np.zeros(x.size)
+    k = np.clip(k, 0, n - 1).astype(np.intp)
+    best = np.full(n, -np.inf)
+    np.maximum.at(best, k, y)
+    top = np.flatnonzero(y == best[k])  # the hits that are their bin's largest
+    _, first = np.unique(k[top], return_index=True)
+    return top[first]
 
 
 def _value_column(cat: pd.DataFrame, prefer: Sequence[str]) -> str | None:
@@ -236,9 +300,9 @@ def fig_stress_events(
     xj = None if jumps is None or not len(jumps) else _x_of_ns(jumps["onset_ns"], origin_ns, rate)
     spans = []
     if stress is not None:
-        xs = _x_of_ns(stress.stats.starttime.ns + np.round(stress.times() * 1e9).astype(np.int64),
-                      origin_ns, rate)
-        spans.append((xs[0], xs[-1]))
+        x_at = _trace_x(stress, origin_ns, rate)
+        npts = int(stress.stats.npts)
+        spans.append(tuple(x_at(np.array([0, npts - 1]))))
     for c in catalogs.values():
         if len(c):
             xc = _x_of_ns(c["onset_ns"], origin_ns, rate)
@@ -252,9 +316,9 @@ def fig_stress_events(
             explain(a, "stress not available: " + reasons.get("stress", "no force channel"),
                     keep_x=True)
         else:
-            sel = slice(None) if col == 0 else (xs >= zoom[0]) & (xs <= zoom[1])
-            xx, yy = _envelope(xs[sel], stress.data[sel] / 1e3)
-            a.plot(xx, yy, color=ROLE_COLOR["stress"], lw=0.7)
+            i0, i1 = (0, npts) if col == 0 else _index_range(x_at, npts, *zoom)
+            xx, yy = _envelope(lambda i, i0=i0: x_at(i0 + i), stress.data[i0:i1])
+            a.plot(xx, yy / 1e3, color=ROLE_COLOR["stress"], lw=0.7)
             a.set_ylabel("shear stress (kPa)")
             if xj is not None:  # a rug of jump onsets along the top edge
                 a.vlines(xj, 0.93, 1.0, transform=a.get_xaxis_transform(), color=JUMP_COLOR,
@@ -273,7 +337,9 @@ def fig_stress_events(
             xc = _x_of_ns(cat["onset_ns"], origin_ns, rate)
             yc = cat[vc].to_numpy(float) if vc else np.ones(len(cat))
             sel = np.ones(xc.size, bool) if col == 0 else (xc >= zoom[0]) & (xc <= zoom[1])
-            a.vlines(xc[sel], 0, yc[sel], color=ROLE_COLOR[role], lw=0.6)
+            at = np.flatnonzero(sel)
+            at = at[stem_subset(xc[at], yc[at], *(span if col == 0 else zoom))]
+            a.vlines(xc[at], 0, yc[at], color=ROLE_COLOR[role], lw=0.6)
             top = float(yc[sel].max()) if sel.any() else float(yc.max())  # zoom: its own scale
             a.set_ylim(0, max(top * 1.08, 1e-30))
             a.set_ylabel(f"{role.upper()} {_VALUE_LABEL.get(vc, 'events')}")
@@ -545,6 +611,39 @@ def ccdf(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return _ccdf(x) if x.size else (x, x)
 
 
+#: Fig. 10 draws a CCDF of more distinct values than this through that many of its exact
+#: points (:func:`ccdf_subset`); Fig. 11 draws a cumulative energy of more hits than this at
+#: that many equal x bins (:func:`cumulative_energy`). Either way the curve is within a
+#: fraction of a pixel of the one through every hit, and costs the same for any catalog.
+MAX_CURVE_POINTS = 4096
+
+
+def ccdf_subset(p: np.ndarray, n: int = MAX_CURVE_POINTS) -> np.ndarray:
+    """Indices of the points of a CCDF ``p`` (decreasing, from :func:`ccdf`) Fig. 10 draws.
+
+    Every point when there are at most ``n``. Otherwise the ``n // 4`` points of the largest
+    values (the tail, where each step shows on log axes) and, before them, the first point at
+    or below each of ``n - n // 4`` levels geometrically spaced from ``p[0]`` down to the
+    tail's first ``p``. Drawn as a "pre" staircase through these exact points, the curve
+    differs from the full one by less than the ratio of two levels in ``P``:
+    ``(N / (n // 4)) ** (1 / (n - n // 4 - 1))`` for N distinct values, 0.3 % at N = 10⁷ with
+    the default ``n``. Deterministic: no randomness.
+
+    Examples
+    --------
+    >>> p = np.arange(10, 0, -1) / 10  # levels 1, 0.56, 0.32, 0.18, 0.1, then the tail
+    >>> ccdf_subset(p, n=6).tolist()
+    [0, 5, 7, 9]
+    """
+    if p.size <= n:
+        return np.arange(p.size)
+    tail = max(1, n // 4)
+    m = p.size - tail
+    levels = np.geomspace(p[0], p[m], max(2, n - tail))
+    body = np.searchsorted(-p[: m + 1], -levels, side="left")  # first index with p ≤ level
+    return np.unique(np.r_[0, body, np.arange(m, p.size)])
+
+
 def fit_verdict(p_value: float | None) -> str:
     """How Fig. 10 labels a fit: ``"rejected"`` (p ≤ :data:`GOF_P_REJECT`), ``"not rejected"``
     or ``"not tested"`` (no bootstrap p-value)."""
@@ -619,8 +718,9 @@ def fig_energy_distributions(
         if not x.size:
             continue
         ref_median = ref_median or float(np.median(values))
+        keep = ccdf_subset(p)  # every point up to MAX_CURVE_POINTS
         # "pre": the curve is P(X ≥ x) for every x in (x_i-1, x_i], ties included
-        a.step(x, p, where="pre", color=ROLE_COLOR.get(role, "C0"), lw=1.2,
+        a.step(x[keep], p[keep], where="pre", color=ROLE_COLOR.get(role, "C0"), lw=1.2,
                label=f"{ROLE_LABEL.get(role, role)} ({values.size} hits)")
         drawn += 1
         f = fits.get(role)
@@ -652,6 +752,25 @@ def fig_energy_distributions(
 # --------------------------------------------------------------------------------------
 # Fig. 11: energy release by class versus displacement
 # --------------------------------------------------------------------------------------
+
+
+def cumulative_energy(x: np.ndarray, e: np.ndarray, hi: float,
+                      n: int = MAX_CURVE_POINTS) -> tuple[np.ndarray, np.ndarray]:
+    """Vertices ``(x, cumulative energy)`` of Fig. 11 (b) for hits at ``x`` with energies ``e``.
+
+    Up to ``n`` hits: ``(0, 0)`` then each hit in x order with the energy up to and
+    including it. More: the cumulative energy at the ``n + 1`` edges of ``n`` equal bins from
+    ``min(0, x)`` to ``max(hi, x)`` (each bin's sum by :func:`numpy.histogram`, in memory
+    that does not grow with the hits); joined by straight lines the curve is exact at the
+    edges and within one bin (1/``n`` of the axis) of the per-hit curve between them.
+    """
+    if x.size <= n:
+        o = np.argsort(x)
+        return np.r_[0.0, x[o]], np.r_[0.0, np.cumsum(e[o])]
+    lo, top = min(0.0, float(x.min())), max(float(hi), float(x.max()))
+    edges = np.linspace(lo, top if top > lo else lo + 1.0, n + 1)
+    per_bin = np.histogram(x, bins=edges, weights=e)[0]
+    return edges, np.r_[0.0, np.cumsum(per_bin)]
 
 
 def fig_energy_release(
@@ -712,9 +831,8 @@ def fig_energy_release(
         color = ROLE_COLOR.get(role, "C0")
         ax[0, 0].stairs(rates[role] * factor, edges, color=color, lw=1.2,
                         label=ROLE_LABEL.get(role, role))
-        o = np.argsort(x)
-        cum = np.cumsum(e[o])
-        ax[1, 0].plot(np.r_[0.0, x[o]], np.r_[0.0, cum / cum[-1]], color=color, lw=1.2,
+        cx, cum = cumulative_energy(x, e, hi)
+        ax[1, 0].plot(cx, cum / cum[-1], color=color, lw=1.2,
                       label=f"{ROLE_LABEL.get(role, role)}: {cum[-1]:.3g} V s in total")
     for i, (label, (mx, my)) in enumerate((model or {}).items()):
         ax[1, 0].plot(mx, my, color=f"C{i + 2}", ls="--", lw=1, label=f"model: {label}")

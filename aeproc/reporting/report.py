@@ -26,7 +26,7 @@ import numpy as np
 
 from aeproc.core._util import atomic_path, get_logger
 from aeproc.core._version import __version__
-from aeproc.reporting.figures import GOF_P_REJECT, JUMP_MARKER
+from aeproc.reporting.figures import GOF_P_REJECT, JUMP_MARKER, MAX_CURVE_POINTS, MAX_STEMS
 
 log = get_logger(__name__)
 
@@ -199,7 +199,9 @@ def _reasons(r: Any) -> dict[str, str]:
 _CAPTIONS = {
     "fig7": "Fig. 7 — Shear stress (a) with low-frequency (b) and high-frequency (c) AE hits "
             f"versus shear displacement; {JUMP_MARKER} of (a) mark the detected stress jumps. "
-            "Right: one jump cycle (grey box on the left).",
+            "Right: one jump cycle (grey box on the left). A panel with more than "
+            f"{MAX_STEMS} hits draws the largest hit of each of {MAX_STEMS} equal x bins, whose "
+            "stem covers the others of its bin.",
     "fig8": "Fig. 8 — Average amplitude spectra of the events of each sensor (Hamming window), "
             "with the 25–75 % spread over events and the most prominent local peaks; each "
             "title gives the band drawn and its strongest frequency.",
@@ -212,9 +214,13 @@ _CAPTIONS = {
              "strength, V s; n = number of hits) with maximum-likelihood power-law fits "
              "anchored on the distribution at x_min and, when given, a model. A fit whose "
              f"goodness-of-fit p-value is ≤ {GOF_P_REJECT:g} (Clauset et al. 2009) is "
-             "rejected: drawn dotted and labelled so.",
+             "rejected: drawn dotted and labelled so. A curve of more than "
+             f"{MAX_CURVE_POINTS} distinct values is drawn through {MAX_CURVE_POINTS} of its "
+             "exact points (all of the largest values' tail, log-spaced levels below: within "
+             "0.3 % in P up to 10⁷ hits).",
     "fig11": "Fig. 11 — Energy release by class (LF, HF) versus displacement: release rate (a) "
-             "and cumulative fraction of each class's total (b).",
+             "and cumulative fraction of each class's total (b), through every hit, or at "
+             f"{MAX_CURVE_POINTS} equal bins of the axis for a class of more hits.",
 }
 
 
