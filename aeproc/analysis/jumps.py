@@ -115,6 +115,9 @@ def shear_stress(
     >>> shear_stress(tr, area_m2=0.01, calibration_N_per_V=200.0).data.tolist()
     [10000.0, 20000.0]
     """
+    from copy import deepcopy
+
+    from obspy import Trace
     from obspy.core.util import AttribDict
 
     area = positive("area_m2", area_m2)
@@ -141,8 +144,10 @@ def shear_stress(
         cal = positive("calibration_N_per_V", cal)
     else:
         raise AeprocError(f"force trace {force_trace.id} has unit {unit!r}; expected 'V' or 'N'")
-    out = force_trace.copy()
-    out.data = np.asarray(force_trace.data, dtype=np.float64) * (cal / area)
+    # the samples converted once (no copy of the input's samples first, then a float64 one):
+    # float64 inputs and product, the bits of ``asarray(data, float64) * (cal / area)``
+    out = Trace(np.multiply(force_trace.data, cal / area, dtype=np.float64),
+                header=deepcopy(force_trace.stats))  # as Trace.copy(), without the samples
     new_meta = AttribDict(dict(meta))
     new_meta["unit"] = "Pa"
     new_meta["calibration"] = {**dict(meta.get("calibration") or {}), "calibration_N_per_V": cal}
@@ -250,10 +255,7 @@ def find_drops(
     empty = Drops(*(np.empty(0, dtype=np.int64),) * 2, *(np.empty(0),) * 2)
     if s.size < 2 * L + 1:
         return empty
-    c = np.r_[0.0, np.cumsum(s - s.mean())]  # centred: keeps the box means accurate
-    i = np.arange(L, s.size - L + 1)
-    D = np.zeros(s.size)
-    D[i] = (c[i] - c[i - L]) / L - (c[i + L] - c[i]) / L
+    D = _step_statistic(s, L)
     hi_thr, lo_thr = trig * min_drop, hyst * trig * min_drop
     starts, stops = _regions(lo_thr <= D)
     keep = [k for k in range(starts.size) if D[starts[k] : stops[k]].max() >= hi_thr]
@@ -276,6 +278,34 @@ def find_drops(
         keep[np.flatnonzero(keep)[~ok]] = False
         if not keep.any():
             return empty
+
+
+#: samples of the step statistic computed at once (bounds its temporaries: ~16 MB)
+_D_BLOCK = 1 << 20
+
+
+def _step_statistic(s: np.ndarray, L: int) -> np.ndarray:
+    """``D[i] = mean(s[i−L:i]) − mean(s[i:i+L])`` for ``L ≤ i ≤ n − L`` (0 elsewhere).
+
+    Box means from the cumulative sum of the centred samples (centring keeps them accurate),
+    ``c = [0, cumsum(s − mean)]``, built block by block: each block's first term carries the
+    previous sum, so the additions are those of one ``cumsum`` (the same bits); the
+    statistic is evaluated in blocks of :data:`_D_BLOCK`. Whole-record memory: ``c`` and
+    ``D`` only (the whole-array expression held ~7 record-length temporaries).
+    """
+    n = s.size
+    mean = s.mean()
+    c = np.empty(n + 1)
+    c[0] = 0.0
+    for lo in range(0, n, _D_BLOCK):
+        x = s[lo : lo + _D_BLOCK] - mean
+        x[0] += c[lo]
+        np.cumsum(x, out=c[lo + 1 : lo + 1 + x.size])
+    D = np.zeros(n)
+    for lo in range(L, n - L + 1, _D_BLOCK):
+        hi = min(lo + _D_BLOCK, n - L + 1)
+        D[lo:hi] = (c[lo:hi] - c[lo - L : hi - L]) / L - (c[lo + L : hi + L] - c[lo:hi]) / L
+    return D
 
 
 def _measure(s: np.ndarray, D: np.ndarray, a: np.ndarray, b: np.ndarray, W: int) -> Drops:
@@ -400,7 +430,12 @@ def noise_rms_Pa(stress_Pa: Any) -> float:  # noqa: N802 - unit suffix
     d = np.diff(np.asarray(stress_Pa, dtype=np.float64))
     if d.size == 0:
         return 0.0
-    return float(1.4826 * np.median(np.abs(d - np.median(d))) / np.sqrt(2))
+    # in place, one record-length array: the median reorders ``d`` but leaves its values,
+    # so |d − median| and its median are the same numbers
+    med = np.median(d, overwrite_input=True)
+    np.subtract(d, med, out=d)
+    np.abs(d, out=d)
+    return float(1.4826 * np.median(d, overwrite_input=True) / np.sqrt(2))
 
 
 
