@@ -18,14 +18,24 @@ Memory: peak resident memory (``VmHWM``) of the scheduler and of each worker. Ev
 is the best of ``REPEAT`` (3), the 1- and 2-worker runs interleaved on two clusters open
 at once, so a change in the machine's load hits both.
 
-The split rows: one long synthetic 1 MHz record (40 s; 12 s with ``--quick``) cut into
-nominal blocks of 2 s (the campaign's own default ``split_block_s`` is 10 s) in an HDF5
-file, :func:`aeproc.campaign.split.detect_split` on 1 and 2 workers (each worker
-memory-maps the file and reads its blocks), each catalog checked equal to serial
-``detect`` bit for bit, serial ``detect`` timed in this process for reference; once with
-the threshold detector, once with STA/LTA (the default frozen recursive STA/LTA), for which
-the serial pre-pass (:func:`aeproc.detection.stalta.onsets_and_states` over the whole
-record, what ``detect_split`` runs in the client before any block) is timed alone too.
+The split rows: one long synthetic 1 MHz record in an HDF5 file,
+:func:`aeproc.campaign.split.detect_split` on 1 and 2 workers (each worker memory-maps the
+file and reads its blocks), each catalog checked equal to serial ``detect`` bit for bit,
+serial ``detect`` timed in this process for reference; once with the threshold detector,
+once with STA/LTA (the default frozen recursive STA/LTA), for which the serial pre-pass
+(:func:`aeproc.detection.stalta.onsets_and_states` over the whole record, what
+``detect_split`` runs in the client before any block) is timed alone too. Two records:
+**120 s in the default blocks of 10 s** (``[campaign] split_block_s``: what a user runs),
+and **40 s in blocks of 2 s** (the per-block-overhead row: 20 tasks of ~50 ms of work
+each); 40 s in blocks of 10 s and 12 s in blocks of 2 s with ``--quick``. Whole blocks
+only (120 / 10, 40 / 2, 40 / 10 and 12 / 2), so that 2 workers get equal shares.
+
+Each split is timed on two kinds of worker processes, both clusters of each kind open at
+once: Dask's default workers (the nanny sets ``MALLOC_TRIM_THRESHOLD_=65536``, which also
+fixes glibc's mmap threshold at 128 KiB, so every array above it is a fresh mapping the
+kernel zeroes page by page), and workers given glibc's own steady-state thresholds at run
+time (``mallopt``: mmap threshold 32 MiB, trim threshold 64 MiB, what a plain Python
+process such as ``aeproc detect`` converges to), labelled "glibc malloc".
 
 Usage::
 
@@ -58,8 +68,9 @@ LONG_S = 10.0 if "--quick" in sys.argv[1:] else 20.0
 SHORT_S = 1.0
 #: ``--split-only``: only the split row (for re-measuring it alone).
 SPLIT_ONLY = "--split-only" in sys.argv[1:]
-#: Nominal block of the split record (s): 6 tasks of the quick record, 20 of the full one.
-SPLIT_BLOCK_S = 2.0
+#: The split records: (record length s, nominal block s); the default block first.
+SPLIT_ROWS = (((40.0, 10.0), (12.0, 2.0)) if "--quick" in sys.argv[1:]
+              else ((120.0, 10.0), (40.0, 2.0)))
 
 
 def _vmhwm_mb() -> float:
@@ -77,6 +88,20 @@ def _cpu_s() -> float:
 
 def _noop(i: int) -> int:
     return i
+
+
+def _glibc_malloc() -> bool:
+    """Give this (worker) process glibc's own steady-state malloc thresholds: mmap above
+    32 MiB, trim above 64 MiB (``mallopt``; False where there is no glibc)."""
+    import ctypes
+
+    try:
+        libc = ctypes.CDLL("libc.so.6")
+    except OSError:
+        return False
+    m_trim_threshold, m_mmap_threshold = -1, -3  # glibc's malloc.h
+    return bool(libc.mallopt(m_mmap_threshold, 32 << 20)
+                and libc.mallopt(m_trim_threshold, 64 << 20))
 
 
 def _experiments(root: Path, duration_s: float) -> Path:
@@ -108,17 +133,18 @@ def _experiments(root: Path, duration_s: float) -> Path:
 
 
 @contextlib.contextmanager
-def _clusters(counts: tuple[int, ...]) -> Iterator[dict[int, Any]]:
-    """One embedded LocalCluster per worker count, all open at once (runs interleave)."""
+def _clusters(counts: tuple[int, ...]) -> Iterator[list[tuple[int, Any]]]:
+    """One embedded LocalCluster per entry of ``counts`` (its workers), all open at once
+    (runs interleave): ``[(workers, client), ...]``."""
     from distributed import Client, LocalCluster
 
     with contextlib.ExitStack() as stack:
-        out = {}
+        out = []
         for w in counts:
             cluster = stack.enter_context(LocalCluster(
                 n_workers=w, threads_per_worker=1, processes=True, dashboard_address=None,
                 silence_logs=logging.ERROR))
-            out[w] = stack.enter_context(Client(cluster))
+            out.append((w, stack.enter_context(Client(cluster))))
         yield out
 
 
@@ -197,7 +223,7 @@ def _long_record(path: Path, duration_s: float, seed: int = 0) -> Path:
     return write(Stream([tr]), path)
 
 
-def _prepass_s(path: Path, settings: Any) -> float:
+def _prepass_s(path: Path, settings: Any, block_s: float) -> float:
     """The STA/LTA pre-pass ``detect_split`` runs in the client, timed alone (best of
     ``REPEAT``): the whole record read and run through the compiled kernel, with the states
     at the block starts."""
@@ -210,79 +236,92 @@ def _prepass_s(path: Path, settings: Any) -> float:
         t0 = time.perf_counter()
         tr = read(path)[0]
         fs, n = tr.stats.sampling_rate, len(tr.data)
-        at = stalta_state_samples(n, settings, fs=fs, block_samples=round(SPLIT_BLOCK_S * fs))
+        at = stalta_state_samples(n, settings, fs=fs, block_samples=round(block_s * fs))
         onsets_and_states(tr.data, kernel_spec(settings, fs=fs), at)
         best = min(best, time.perf_counter() - t0)
     return best
 
 
-def _run_split(root: Path, duration_s: float, clients: dict[int, Any],
+def _run_split(root: Path, duration_s: float, block_s: float, clients: dict[str, Any],
                settings: Any = None) -> dict[str, Any]:
-    """One long record through ``detect_split`` (best of ``REPEAT``, counts interleaved),
-    checked equal to serial ``detect``; serial ``detect`` timed in this process."""
+    """One long record through ``detect_split`` (best of ``REPEAT``, the clusters
+    interleaved), checked equal to serial ``detect``; serial ``detect`` timed in this
+    process. ``clients``: label -> client, the label ``"<workers> <kind>"``."""
     import pandas as pd
 
     from aeproc.campaign.split import detect_split
     from aeproc.detection.detector import detect
     from aeproc.io import read
 
-    path = root / "long.h5"
+    path = root / f"long-{duration_s:g}.h5"
     if not path.exists():
         _long_record(path, duration_s)
     warm = root / "warm.h5"
     if not warm.exists():
         _long_record(warm, 0.3, seed=1)
-    for c in clients.values():  # compile the kernels on every worker, outside the timing
+    for c in clients.values():  # compile the kernels on every worker, outside the timing,
         detect_split(warm, settings, scheduler=c, block_s=0.05)
-    serial_s, serial = float("inf"), None
+        detect_split(path, settings, scheduler=c, block_s=duration_s / 4)  # and open it
+    serial_s, serial_cpu, serial = float("inf"), float("inf"), None
     for _ in range(REPEAT):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         serial = detect(read(path), settings)
         serial_s = min(serial_s, time.perf_counter() - t0)
-    best = {w: float("inf") for w in clients}
-    share = {}
+        serial_cpu = min(serial_cpu, time.thread_time() - c0)
+    best = {k: float("inf") for k in clients}
+    share, task_cpu = {}, {}
     for _ in range(REPEAT):
-        for w, c in clients.items():
+        for k, c in clients.items():
+            w = len(c.scheduler_info()["workers"])
             cpu0 = sum(c.run(_cpu_s).values())
             t0 = time.perf_counter()
-            cat = detect_split(path, settings, scheduler=c, block_s=SPLIT_BLOCK_S)
+            cat = detect_split(path, settings, scheduler=c, block_s=block_s)
             wall = time.perf_counter() - t0
-            if wall < best[w]:
-                best[w] = wall
-                share[w] = (sum(c.run(_cpu_s).values()) - cpu0) / (wall * w)
+            cpu = sum(c.run(_cpu_s).values()) - cpu0
+            if wall < best[k]:
+                best[k], share[k], task_cpu[k] = wall, cpu / (wall * w), cpu
             pd.testing.assert_frame_equal(cat, serial, check_exact=True)
-    n_blocks = len(range(0, int(duration_s * 1e6), int(SPLIT_BLOCK_S * 1e6)))
-    out = {"serial": serial_s, "walls": best, "share": share, "hits": len(serial),
-           "blocks": n_blocks, "mb": duration_s * 1e6 * 4 / 1e6,
+    n_blocks = len(range(0, int(duration_s * 1e6), int(block_s * 1e6)))
+    out = {"serial": serial_s, "serial_cpu": serial_cpu, "walls": best, "share": share,
+           "cpu": task_cpu,
+           "hits": len(serial), "blocks": n_blocks, "mb": duration_s * 1e6 * 4 / 1e6,
+           "duration_s": duration_s, "block_s": block_s,
            "method": "threshold" if settings is None else settings.method}
     if settings is not None and settings.method != "threshold":
-        out["prepass"] = _prepass_s(path, settings)
+        out["prepass"] = _prepass_s(path, settings, block_s)
     return out
 
 
-def _split_text(sp: dict[str, Any], duration_s: float) -> str:
+def _split_text(sp: dict[str, Any]) -> str:
     walls = sp["walls"]
-    rows = ["| run | wall (s) | MB/s of float32 samples | per worker MB/s | worker CPU / "
-            "(wall × workers) |", "|---|---|---|---|---|",
+    rows = ["| run | wall (s) | MB/s of float32 samples | worker CPU per block (ms) | "
+            "worker CPU / (wall × workers) |", "|---|---|---|---|---|",
             f"| serial `detect` (this process) | {sp['serial']:.2f} | "
-            f"{sp['mb'] / sp['serial']:.1f} | {sp['mb'] / sp['serial']:.1f} | |"]
-    for w, wall in walls.items():
-        rows.append(f"| `detect_split`, {w} worker(s) | {wall:.2f} | {sp['mb'] / wall:.1f} | "
-                    f"{sp['mb'] / wall / w:.1f} | {sp['share'][w]:.2f} |")
+            f"{sp['mb'] / sp['serial']:.1f} | {1e3 * sp['serial_cpu'] / sp['blocks']:.0f} "
+            "(its CPU / blocks) | |"]
+    for k, wall in walls.items():
+        rows.append(f"| `detect_split`, {k} | {wall:.2f} | {sp['mb'] / wall:.1f} | "
+                    f"{1e3 * sp['cpu'][k] / sp['blocks']:.0f} | {sp['share'][k]:.2f} |")
     pre = ""
     if "prepass" in sp:
         rows.append(f"| STA/LTA pre-pass alone (this process: read + kernel) | "
                     f"{sp['prepass']:.2f} | {sp['mb'] / sp['prepass']:.0f} | | |")
         pre = (f" The serial pre-pass is {sp['prepass'] / sp['serial']:.1%} of serial "
-               f"`detect` and {sp['prepass'] / walls[2]:.1%} of the 2-worker split's wall.")
+               "`detect`.")
+    kinds = sorted({k.split(" ", 1)[1] for k in walls})
+    ratios = "; ".join(
+        f"{kind}: **{walls['1 ' + kind] / walls['2 ' + kind]:.2f}×** "
+        f"(2 workers vs serial `detect`: {sp['serial'] / walls['2 ' + kind]:.2f}×)"
+        for kind in kinds if f"1 {kind}" in walls and f"2 {kind}" in walls)
     return "\n\n".join([
-        f"### one long record split across workers: {sp['method']}",
-        f"{duration_s:g} s of one 1 MHz float32 channel ({sp['mb']:.0f} MB in an HDF5 file, "
-        f"memory-mapped by each worker), {sp['hits']} hits, nominal blocks of "
-        f"{SPLIT_BLOCK_S:g} s ({sp['blocks']} tasks), method {sp['method']!r}, otherwise "
-        f"default detection settings. Speed-up 1 → 2 workers: "
-        f"**{walls[1] / walls[2]:.2f}×** (goal ≥ 1.8×); each split catalog was checked equal "
-        f"to the serial one (`assert_frame_equal(check_exact=True)`).{pre}",
+        f"### split, {sp['method']}: {sp['duration_s']:g} s record, blocks of "
+        f"{sp['block_s']:g} s",
+        f"{sp['duration_s']:g} s of one 1 MHz float32 channel ({sp['mb']:.0f} MB in an HDF5 "
+        f"file, memory-mapped by each worker), {sp['hits']} hits, nominal blocks of "
+        f"{sp['block_s']:g} s ({sp['blocks']} tasks), method {sp['method']!r}, otherwise "
+        f"default detection settings; best of {REPEAT}. Speed-up 1 → 2 workers, {ratios} "
+        "(goal ≥ 1.8×); each split catalog was checked equal to the serial one "
+        f"(`assert_frame_equal(check_exact=True)`).{pre}",
         "\n".join(rows)])
 
 
@@ -310,24 +349,29 @@ def main(quick: bool = False) -> str:
     """Run the campaign benchmark and return the markdown section."""
     from aeproc.settings import Detection
 
-    split_s = 12.0 if quick else 40.0
     load0 = os.getloadavg()
     root = Path(tempfile.mkdtemp(prefix="aeproc-bench-campaign-"))
     sections, loads = [], [f"{load0[0]:.1f}"]
     try:
-        with _clusters((1, 2)) as clients:
-            sp = _run_split(root, split_s, clients)
-            loads.append(f"{os.getloadavg()[0]:.1f}")
-            print(_split_text(sp, split_s), f"(load {loads[-1]})", file=sys.stderr, flush=True)
-            sps = _run_split(root, split_s, clients, Detection().with_options(
-                method="recursive_stalta"))
-            loads.append(f"{os.getloadavg()[0]:.1f}")
-            print(_split_text(sps, split_s), f"(load {loads[-1]})", file=sys.stderr, flush=True)
+        with _clusters((1, 2, 1, 2)) as made:
+            kinds = ("Dask workers", "glibc malloc")
+            clients = {f"{w} {kinds[i // 2]}": c for i, (w, c) in enumerate(made)}
+            for i, (_, c) in enumerate(made):
+                if i >= 2:
+                    assert all(c.run(_glibc_malloc).values())
+            splits = []
+            for dur, block in SPLIT_ROWS:
+                for settings in (None, Detection().with_options(method="recursive_stalta")):
+                    splits.append(_run_split(root, dur, block, clients, settings))
+                    loads.append(f"{os.getloadavg()[0]:.1f}")
+                    print(_split_text(splits[-1]), f"(load {loads[-1]})", file=sys.stderr,
+                          flush=True)
             if SPLIT_ONLY:
-                text = "\n\n".join([_split_text(sp, split_s), _split_text(sps, split_s),
+                text = "\n\n".join([*map(_split_text, splits),
                                      f"load average (1 min): {' → '.join(loads)}"])
                 print(text)
                 return text
+            clients = {1: made[0][1], 2: made[1][1]}
             for what, dur, rep in (("long experiments", LONG_S, REPEAT_LONG),
                                    ("short experiments (per-task overhead)", SHORT_S, REPEAT)):
                 t0 = time.perf_counter()
@@ -354,8 +398,7 @@ def main(quick: bool = False) -> str:
         "client process, so its peak includes this script's synthesis of the scenes. The "
         "machine is shared with other work: "
         "absolute times are noisy, the ratio less so.",
-        _split_text(sp, split_s),
-        _split_text(sps, split_s),
+        *map(_split_text, splits),
     ])
     print(text)
     return text

@@ -69,10 +69,10 @@ several traces (give one gap-free trace).
 
 Sources: an ObsPy ``Trace`` (or a ``Stream`` of one trace) in memory, whose blocks are
 sent to the workers, or a recording file any reader of :func:`aeproc.io.read` opens,
-which every worker opens itself and reads only its block of (an aeproc HDF5 file is
-memory-mapped: the workers must see the same path; a format whose reader decodes the
-whole file, such as MiniSEED or TDMS, is decoded whole by every block's task: convert
-long records to HDF5 first).
+which every worker opens itself (the workers must see the same path). Of an aeproc HDF5
+file a block's task reads, and checks finite, only its own window (memory-mapped); a
+format whose reader decodes the whole file, such as MiniSEED or TDMS, is opened whole
+once by every worker (and checked whole): convert long records to HDF5 first.
 """
 
 from __future__ import annotations
@@ -365,6 +365,33 @@ def _opened(path: str, roles: tuple[str, ...] | None, mtime_ns: int, size: int) 
     return _one_trace(path, roles)
 
 
+def _block_samples(b: _Block) -> np.ndarray:
+    """Samples ``[b.pre, b.hi)`` of the block's file, as the worker reads them.
+
+    An aeproc HDF5 file: that window alone (:func:`aeproc.io.hdf5.read_stream` with
+    ``starttime``/``endtime``: mapped, or read, and checked finite, only there), so a worker
+    reads its blocks and nothing else — opened whole, every worker read and checked the
+    whole record once (on a cluster of ``W`` workers, ``W`` reads of every record). Any
+    other format, or a window that does not come back as exactly those samples: the file
+    opened whole once per worker (:func:`_opened`).
+    """
+    from obspy import UTCDateTime
+
+    from aeproc.io.hdf5 import is_hdf5, read_stream
+
+    path = str(b.path)
+    fs, t0_ns = float(b.header["sampling_rate"]), int(b.header["starttime_ns"])
+    if b.hi > b.pre and is_hdf5(path):
+        first_ns = int(onset_ns_from(t0_ns, b.pre, fs=fs))
+        st = read_stream(path, ids=[b.trace_id], starttime=UTCDateTime(ns=first_ns),
+                         endtime=UTCDateTime(ns=int(onset_ns_from(t0_ns, b.hi - 1, fs=fs))))
+        tr = _one_trace(st, b.roles)
+        if len(tr.data) == b.hi - b.pre and int(tr.stats.starttime.ns) == first_ns:
+            return np.asarray(tr.data)
+    s = os.stat(path)
+    return np.asarray(_opened(path, b.roles, s.st_mtime_ns, s.st_size).data[b.pre:b.hi])
+
+
 def _block_task(block: _Block, data: np.ndarray | None) -> tuple[pd.DataFrame, dict[str, Any]]:
     """One block's kept rows (samples and onsets on the whole record's grid) and attrs."""
     from obspy import Trace, UTCDateTime
@@ -374,8 +401,7 @@ def _block_task(block: _Block, data: np.ndarray | None) -> tuple[pd.DataFrame, d
 
     b = block
     if data is None:  # the worker reads its own block of the file
-        st = os.stat(b.path)
-        data = np.asarray(_opened(b.path, b.roles, st.st_mtime_ns, st.st_size).data[b.pre:b.hi])
+        data = _block_samples(b)
     head, data = data[:b.lo - b.pre], data[b.lo - b.pre:]
     state = None if b.state is None else b.state.with_previous(head)
     hdr = dict(b.header)
@@ -386,14 +412,17 @@ def _block_task(block: _Block, data: np.ndarray | None) -> tuple[pd.DataFrame, d
     with resume(state):  # STA/LTA: detect's pass continues the whole record's
         cat = detect(tr, b.settings, roles=b.roles, displacement_rate_m_per_s=b.rate,
                      inputs=b.inputs, thresholds={tr.id: b.threshold})
+    # the attrs apart: pandas deep-copies a frame's attrs into every frame an operation
+    # makes (a dozen below: a third of a small block's task, profiled)
+    attrs, cat.attrs = cat.attrs, {}
     trig = cat["trigger_sample"].to_numpy() + b.lo
     out = cat[(trig >= b.keep[0]) & (trig < b.keep[1])].reset_index(drop=True)
     for c in SAMPLE_COLUMNS:
         if c in out:
-            out[c] = out[c] + b.lo
+            out[c] = out[c].to_numpy() + b.lo
     out["onset_ns"] = np.asarray(onset_ns_from(t0_ns, out["onset_sample"].to_numpy(), fs=fs),
                                  dtype=np.int64).reshape(-1)
-    return out, dict(cat.attrs)
+    return out, attrs
 
 
 def detect_split(source: Any, settings: Detection | None = None, *, scheduler: Any = None,

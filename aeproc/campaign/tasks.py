@@ -25,7 +25,9 @@ task's own cluster (``distributed.worker_client``: the task leaves its worker th
 the blocks run on every worker), with the experiment's effective detection settings, and
 the catalog is handed to :func:`aeproc.pipeline.process` (``catalogs=``), which then does
 not detect that role. The catalog is the one ``process`` would detect, bit for bit, so the
-outputs are the same; ``settings.toml`` and the report say the catalog was supplied. Not
+outputs are the same, and the run records that role's detection as ``process`` records its
+own (:func:`record_split`: the settings used and the thresholds, not "supplied by the
+caller"), plus one comment line of ``settings.toml`` saying it was split. Not
 split (detected by ``process`` as usual): several traces of one role, gaps, a noise track
 (``noise_window_s``), a task run outside a Dask worker. The split is not part of the key:
 it changes how, not what.
@@ -43,8 +45,8 @@ from typing import Any
 from aeproc.core._util import atomic_path, sha256_file
 from aeproc.core._version import __version__
 
-__all__ = ["MANIFEST", "TaskSpec", "is_done", "partition_path", "run_task", "split_catalogs",
-           "task_key"]
+__all__ = ["MANIFEST", "TaskSpec", "is_done", "partition_path", "record_split", "run_task",
+           "split_catalogs", "task_key"]
 
 MANIFEST = "manifest.json"
 SUMMARY = "summary.json"
@@ -162,9 +164,11 @@ def _run(spec: TaskSpec) -> None:
         with contextlib.suppress(FileNotFoundError):
             stale.unlink()
     cfg = Processing.from_dict(spec.processing, where=f"{spec.name}: [processing]")
+    cats, detection = _split(spec, cfg)
     res = process(spec.toml, settings=cfg, rng=spec.seed,
-                  command_line=["aeproc campaign", spec.toml],
-                  catalogs=split_catalogs(spec, cfg) or None)
+                  command_line=["aeproc campaign", spec.toml], catalogs=cats or None)
+    for role in cats:
+        record_split(res, role, detection[role], block_s=spec.split_block_s)
     written: list[Path] = []
     for role, cat in sorted(res.catalogs.items()):
         written.append(catalog.save(cat, folder / f"catalog_{role}.parquet"))
@@ -200,14 +204,19 @@ def split_catalogs(spec: TaskSpec, cfg: Any) -> dict[str, Any]:
     catalog for every role split (module docstring); empty when none is (``split_min_s``
     None, short records, not on a Dask worker).
     """
+    return _split(spec, cfg)[0]
+
+
+def _split(spec: TaskSpec, cfg: Any) -> tuple[dict[str, Any], dict[str, Any]]:
+    """:func:`split_catalogs`, and the effective detection settings of every role."""
     if spec.split_min_s is None:
-        return {}
+        return {}, {}
     try:
         from distributed import get_worker, worker_client
 
         get_worker()
     except (ImportError, ValueError):  # not on a Dask worker: process detects as usual
-        return {}
+        return {}, {}
     import numpy as np
 
     from aeproc.campaign.split import detect_split
@@ -232,4 +241,30 @@ def split_catalogs(spec: TaskSpec, cfg: Any) -> dict[str, Any]:
             out[role] = detect_split(tr, detection[role], scheduler=client,
                                      block_s=spec.split_block_s, roles=(role,),
                                      displacement_rate_m_per_s=exp.displacement_rate_m_per_s)
-    return out
+    return out, detection
+
+
+def record_split(res: Any, role: str, settings: Any, *, block_s: float) -> None:
+    """Record the detection of ``role``, split across the cluster, as
+    :func:`aeproc.pipeline.process` records a detection of its own.
+
+    ``process`` took the catalog as handed in (``catalogs=``) and recorded it as supplied
+    by the caller. It is the catalog ``process`` would have detected with ``settings``
+    (the role's effective :class:`~aeproc.settings.Detection`), bit for bit, so the
+    supplied record goes and the settings used take its place
+    (``res.settings["detect_used"][role]``: the options and the threshold, as a detection
+    of ``process`` gives them); ``res.settings`` and ``res.provenance`` say where it ran
+    (``"detected_split"``: the engine and the nominal block length), which
+    :meth:`~aeproc.pipeline.Results.settings_toml` writes as one comment line.
+    """
+    for where in (res.settings, res.provenance):
+        supplied = where.get("catalogs_supplied")
+        if isinstance(supplied, dict):
+            supplied.pop(role, None)
+            if not supplied:
+                del where["catalogs_supplied"]
+        where.setdefault("detected_split", {})[role] = {
+            "engine": "aeproc.campaign.split.detect_split", "block_s": float(block_s)}
+    used = res.settings.get("detect_used", {}).get(role) or {}
+    res.settings.setdefault("detect_used", {})[role] = {
+        **settings.options(), "threshold_V": used.get("threshold_V")}

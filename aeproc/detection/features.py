@@ -36,7 +36,9 @@ Any split of the hits into calls or batches gives the same bits.
 
 from __future__ import annotations
 
+import functools
 import itertools
+import threading
 from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Any, Literal
@@ -465,10 +467,7 @@ class _Spectral:
                  conv: SpectrumConvention, openae: bool, rolloff: float) -> None:
         self.fs, self.bands, self.conv, self.openae, self.rolloff = (
             fs, bands, conv, openae, rolloff)
-        self._pool, self._pool_n = np.empty(0), 0  # tapers, one after the other
-        self._taper_at: dict[int, int] = {}  # length → offset in the pool
-        self._bufs: dict[int, np.ndarray] = {}
-        self._grids: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        self._tapers = None if conv.window == "boxcar" else _taper_pool(conv.window)
 
     def columns(self) -> list[str]:
         """Column names, in catalog order (OpenAE: the standard's order, partial powers last)."""
@@ -497,55 +496,15 @@ class _Spectral:
         return out
 
     def _taper_rows(self, m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The pool of tapers and each row's offset in it (-1: boxcar).
-
-        The pool keeps every length seen (hit lengths recur from batch to batch), grown by
-        the new lengths only and started afresh past ``_TAPER_POOL_SAMPLES``.
-        """
-        if self.conv.window == "boxcar":
+        """The pool of tapers and each row's offset in it (-1: boxcar)."""
+        if self._tapers is None:
             return np.empty(0), np.full(len(m), -1, dtype=np.int64)
-        uniq, inv = np.unique(m, return_inverse=True)
-        new = [n for n in uniq.tolist() if n not in self._taper_at]
-        if new:
-            need = self._pool_n + sum(new)
-            if need > max(_TAPER_POOL_SAMPLES, sum(uniq.tolist())):
-                self._taper_at.clear()
-                self._pool_n, new = 0, uniq.tolist()
-                need = sum(new)
-            if need > len(self._pool):
-                grown = np.empty(max(need, 2 * len(self._pool)))
-                grown[: self._pool_n] = self._pool[: self._pool_n]
-                self._pool = grown
-            block = _tapers(self.conv.window, new)
-            self._pool[self._pool_n : self._pool_n + len(block)] = block
-            for n, o in zip(new, np.cumsum([0, *new[:-1]]).tolist(), strict=True):
-                self._taper_at[n] = self._pool_n + o
-            self._pool_n += len(block)
-        at = np.array([self._taper_at[n] for n in uniq.tolist()], dtype=np.int64)
-        return self._pool, at[inv.reshape(-1)]
+        return self._tapers.rows(m)
 
     def _grid(self, size: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Frequencies of an rFFT of ``size`` and the bins ``[first, last + 1)`` of each band
         (the band ending at Nyquist includes it) and of each OpenAE band."""
-        if size in self._grids:
-            return self._grids[size]
-        fs = self.fs
-        f = np.fft.rfftfreq(size, d=1.0 / fs)
-        nyquist_bin = size // 2 if size % 2 == 0 else -1
-        idx = np.arange(len(f))
-        bands = np.zeros((len(self.bands), 2), dtype=np.int64)
-        for j, (lo, hi) in enumerate(self.bands):
-            sel = np.flatnonzero((f >= lo * 1e3) & ((f < hi * 1e3) | (
-                (idx == nyquist_bin) & (hi * 1e3 >= fs / 2 * (1 - 1e-12)))))
-            if len(sel):  # contiguous: f increases
-                bands[j] = sel[0], sel[-1] + 1
-        nb, nyq = len(f), fs / 2
-        oa = np.array([[int(np.floor((nb - 1) * min(v * 1e3, nyq) / nyq + 0.5)) for v in (lo, hi)]
-                       for lo, hi in self.bands], dtype=np.int64).reshape(-1, 2)
-        oa = np.clip(oa, 0, nb)
-        oa[:, 1] = np.maximum(oa[:, 1], oa[:, 0])  # the standard's bins: round(f / Δf), [lo, hi)
-        self._grids[size] = (f, bands, oa)
-        return self._grids[size]
+        return _grid(float(self.fs), tuple(self.bands), int(size))
 
     def _group(self, block: np.ndarray, a: np.ndarray, m: np.ndarray, size: int
                ) -> dict[str, np.ndarray]:
@@ -555,12 +514,10 @@ class _Spectral:
         from aeproc.detection import _feature_kernels as fk
 
         k = len(a)
-        buf = self._bufs.get(size)
-        if buf is None or buf.shape[0] < k:
-            buf = self._bufs[size] = np.empty((max(k, 1), size))
+        buf = _scratch_rows(k, size)
         taper, t_off = self._taper_rows(m)
         fk.fill_rows(block, a, m, taper, t_off, buf)
-        X = scipy.fft.rfft(buf[:k], axis=1, overwrite_x=True)
+        X = scipy.fft.rfft(buf, axis=1, overwrite_x=True)
         f, bands, oa = self._grid(size)
         res = np.empty((k, fk.N_S + len(bands) + (len(oa) if self.openae else 0)))
         fk.spectral_rows(X, f, bands, oa if self.openae else oa[:0],
@@ -601,6 +558,105 @@ class _Spectral:
         for j, (lo, hi) in enumerate(self.bands):
             out[band_column(lo, hi, "openae_")] = res[:, fk.N_S + nb_bands + j] / total
         return out
+
+
+class _TaperPool:
+    """Tapers of one kind for every length seen, one after the other in one array: shared
+    by every :class:`_Spectral` of the process (every ``detect`` call, every thread), so a
+    length is evaluated once, not once per call (a split record's blocks, a campaign's
+    experiments, the batches of one record: hit lengths recur).
+
+    Bounded: past ``_TAPER_POOL_SAMPLES`` (or the lengths of one batch, if more) the pool
+    starts afresh in a new array. Thread-safe: the pool only grows in place past the
+    samples handed out (a grown or restarted pool is a new array), so a caller's
+    ``(pool, offsets)`` stay valid while other threads add lengths. A taper's values do not
+    depend on where it sits in the pool (:func:`_tapers`), so the features are the same
+    bits as with a pool per call.
+    """
+
+    def __init__(self, kind: str) -> None:
+        self.kind = kind
+        self._lock = threading.Lock()
+        self._pool, self._n = np.empty(0), 0
+        self._at: dict[int, int] = {}  # length → offset in the pool
+
+    def rows(self, m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The pool and the offset of the taper of each row length ``m``."""
+        uniq, inv = np.unique(m, return_inverse=True)
+        lengths = uniq.tolist()
+        with self._lock:
+            new = [n for n in lengths if n not in self._at]
+            if new:
+                need = self._n + sum(new)
+                if need > max(_TAPER_POOL_SAMPLES, sum(lengths)):
+                    self._pool, self._n, self._at = np.empty(0), 0, {}
+                    new, need = lengths, sum(lengths)
+                if need > len(self._pool):
+                    grown = np.empty(max(need, 2 * len(self._pool)))
+                    grown[: self._n] = self._pool[: self._n]
+                    self._pool = grown
+                block = _tapers(self.kind, new)
+                self._pool[self._n : self._n + len(block)] = block
+                for n, o in zip(new, np.cumsum([0, *new[:-1]]).tolist(), strict=True):
+                    self._at[n] = self._n + o
+                self._n += len(block)
+            pool = self._pool
+            at = np.array([self._at[n] for n in lengths], dtype=np.int64)
+        return pool, at[inv.reshape(-1)]
+
+
+_TAPER_POOLS: dict[str, _TaperPool] = {}
+_TAPER_POOLS_LOCK = threading.Lock()
+
+
+def _taper_pool(kind: str) -> _TaperPool:
+    """The process's :class:`_TaperPool` of taper ``kind`` (one per window kind)."""
+    with _TAPER_POOLS_LOCK:
+        return _TAPER_POOLS.setdefault(kind, _TaperPool(kind))
+
+
+@functools.lru_cache(maxsize=64)
+def _grid(fs: float, bands: tuple[tuple[float, float], ...], size: int
+          ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Frequencies of an rFFT of ``size`` at ``fs`` and the bins ``[first, last + 1)`` of
+    each band (the band ending at Nyquist includes it) and of each OpenAE band; kept for
+    the next calls with the same exact arguments (read-only arrays)."""
+    f = np.fft.rfftfreq(size, d=1.0 / fs)
+    nyquist_bin = size // 2 if size % 2 == 0 else -1
+    idx = np.arange(len(f))
+    out_bands = np.zeros((len(bands), 2), dtype=np.int64)
+    for j, (lo, hi) in enumerate(bands):
+        sel = np.flatnonzero((f >= lo * 1e3) & ((f < hi * 1e3) | (
+            (idx == nyquist_bin) & (hi * 1e3 >= fs / 2 * (1 - 1e-12)))))
+        if len(sel):  # contiguous: f increases
+            out_bands[j] = sel[0], sel[-1] + 1
+    nb, nyq = len(f), fs / 2
+    oa = np.array([[int(np.floor((nb - 1) * min(v * 1e3, nyq) / nyq + 0.5)) for v in (lo, hi)]
+                   for lo, hi in bands], dtype=np.int64).reshape(-1, 2)
+    oa = np.clip(oa, 0, nb)
+    oa[:, 1] = np.maximum(oa[:, 1], oa[:, 0])  # the standard's bins: round(f / Δf), [lo, hi)
+    for arr in (f, out_bands, oa):
+        arr.flags.writeable = False
+    return f, out_bands, oa
+
+
+#: Scratch rows of the FFT calls kept per thread up to this many samples (a larger call
+#: gets its own buffer).
+_SCRATCH_KEEP_SAMPLES = 2 * _FFT_CALL_SAMPLES
+_scratch = threading.local()
+
+
+def _scratch_rows(k: int, size: int) -> np.ndarray:
+    """A ``(k, size)`` float64 scratch array (contents undefined): a view of this thread's
+    kept buffer when it fits ``_SCRATCH_KEEP_SAMPLES``, so the FFT calls of every ``detect``
+    call reuse one buffer instead of allocating one per call and FFT length."""
+    need = k * size
+    if need > _SCRATCH_KEEP_SAMPLES:
+        return np.empty((k, size))
+    buf = getattr(_scratch, "buf", None)
+    if buf is None or len(buf) < need:
+        buf = _scratch.buf = np.empty(_SCRATCH_KEEP_SAMPLES)
+    return buf[:need].reshape(k, size)
 
 
 def _tapers(kind: str, lengths: list[int]) -> np.ndarray:

@@ -114,6 +114,10 @@ class Results:
                  f"{self.name!r}, run {p.get('created_utc', '')}",
                  f"# seed: {self.seed} (give it back with --seed {self.seed} / rng={self.seed})",
                  f"# command line: {' '.join(p.get('command_line') or [])}"]
+        for role, rec in sorted(self.settings.get("detected_split", {}).items()):
+            lines.append(f"# {role} catalog detected with these settings across the cluster in "
+                         f"blocks of about {rec.get('block_s')!r} s ({rec.get('engine')}): "
+                         "an unsplit run's catalog, bit for bit")
         for role, rec in sorted(self.settings.get("catalogs_supplied", {}).items()):
             lines.append(f"# {role} catalog supplied by the caller ({rec.get('rows')} rows), not "
                          "detected in this run: give it back (catalogs=) to reproduce")

@@ -226,11 +226,19 @@ def test_a_long_record_split_across_the_cluster_gives_identical_outputs(tmp_path
     assert split.ran == ["glass-30kPa"]
     assert whole.ran == ["glass-30kPa"]
     a, b = (tmp_path / o / "experiments" / "glass-30kPa" for o in ("split", "whole"))
-    # the split really ran: the settings file says which catalogs were handed in
+    # the split really ran, and the settings file says so in one comment line per role;
+    # every other line (settings, seed, command line, thresholds) is the unsplit run's,
+    # character for character, but the time of the run in the first line
     text_a, text_b = ((f / "settings.toml").read_text(encoding="utf-8") for f in (a, b))
+    lines_a, lines_b = text_a.splitlines(), text_b.splitlines()
+    said = [ln for ln in lines_a if "detected with these settings across the cluster" in ln]
+    assert [ln.split()[1] for ln in said] == ["hf", "lf"]
+    assert all("blocks of about 1.0 s" in ln for ln in said)
+    rest = [ln for ln in lines_a if ln not in said]
+    assert rest[1:] == lines_b[1:]
+    assert rest[0].split(", run ")[0] == lines_b[0].split(", run ")[0]
+    assert "supplied" not in text_a
     for role in ("lf", "hf"):
-        assert f"# {role} catalog supplied by the caller" in text_a
-        assert "supplied by the caller" not in text_b
         # exact: detect_split's catalog is serial detect's, bit for bit (no tolerance)
         ca, cb = (catalog.load(f / f"catalog_{role}.parquet") for f in (a, b))
         pd.testing.assert_frame_equal(ca, cb, check_exact=True)
@@ -242,3 +250,43 @@ def test_a_long_record_split_across_the_cluster_gives_identical_outputs(tmp_path
     # every number of the summary row (exponents, b-values, stacks, p-value): equal
     row_a, row_b = (json.loads((f / "summary.json").read_text(encoding="utf-8")) for f in (a, b))
     assert json.dumps(row_a, sort_keys=True) == json.dumps(row_b, sort_keys=True)
+
+
+def test_record_split_leaves_the_settings_of_an_unsplit_run(tmp_path):
+    # without a cluster: process() detecting (the reference) against process() handed the
+    # same catalogs (detected here with the experiment's effective settings) and then
+    # record_split. Every derived setting the report shows (all but the TOML tables,
+    # which are the same object's) must be the reference's, the record of the split
+    # aside; settings.toml too, but for the split's comment lines and the time of the run.
+    from obspy import Stream
+
+    from aeproc.campaign.tasks import record_split
+    from aeproc.detection.detector import detect
+    from aeproc.io.experiment import Experiment
+    from aeproc.pipeline import resolve_settings
+
+    truth = make_experiment(tmp_path / "e", np.random.default_rng(7), duration_s=6.0)
+    exp = Experiment.load(truth.toml)
+    detection = resolve_settings(exp).detection
+    stream = exp.read_stream()
+    cats = {role: detect(Stream([t for t in stream
+                                 if (t.stats.get("aeproc") or {}).get("role") == role]),
+                         detection[role], roles=(role,),
+                         displacement_rate_m_per_s=exp.displacement_rate_m_per_s)
+            for role in ("lf", "hf")}
+    ref = process(truth.toml, steps=["detect"], rng=1, command_line=["x"])
+    got = process(truth.toml, steps=["detect"], rng=1, command_line=["x"], catalogs=cats)
+    assert "catalogs_supplied" in got.settings  # what record_split has to undo
+    for role in cats:
+        record_split(got, role, detection[role], block_s=10.0)
+    lines = got.settings_toml().splitlines()
+    said = [ln for ln in lines if "detected with these settings across the cluster" in ln]
+    assert [ln.split()[1] for ln in said] == ["hf", "lf"]
+    assert [ln for ln in lines if ln not in said][1:] == ref.settings_toml().splitlines()[1:]
+    record = {r: {"engine": "aeproc.campaign.split.detect_split", "block_s": 10.0}
+              for r in ("lf", "hf")}
+    assert got.settings.pop("detected_split") == record
+    assert got.provenance.pop("detected_split") == record
+    assert "catalogs_supplied" not in got.provenance
+    assert json.dumps(got.settings, sort_keys=True, default=str) == json.dumps(
+        ref.settings, sort_keys=True, default=str)

@@ -339,3 +339,33 @@ def test_a_worker_opens_the_file_once_for_all_its_blocks(monkeypatch, tmp_path):
     sp._opened(p, ("hf",), 2, 101)
     assert calls == [p, p, p]
     sp._opened.cache_clear()
+
+
+@pytest.mark.parametrize(("fs", "suffix"), [(1e6, ".h5"), (333_333.0, ".h5"), (1e6, ".mseed")])
+def test_a_block_reads_only_its_window_of_an_hdf5_file(monkeypatch, tmp_path, fs, suffix):
+    # a block's samples [pre, hi) from the file, against the trace's own samples (exact:
+    # the same stored values). Of an HDF5 file only the window is read: opening the file
+    # whole (which checks every sample) is not allowed at 1 MHz, where sample times are
+    # whole ns; at 333 333 Hz (times in fractions of a ns) the window may come back
+    # other than asked and the whole-file path may serve; MiniSEED always takes it.
+    import aeproc.campaign.split as sp
+    from aeproc.io import write
+
+    rng = np.random.default_rng(3)
+    x = rng.normal(0.0, 1e-3, 50_000).astype(np.float32)
+    tr = Trace(x, header={"sampling_rate": fs, "starttime": UTCDateTime(2024, 1, 1, 0, 0, 1),
+                          "station": "S1"})
+    path = str(write(Stream([tr]), tmp_path / f"rec{suffix}"))
+    opened = []
+    real = sp._opened.__wrapped__
+    monkeypatch.setattr(sp, "_opened", lambda *a: opened.append(a) or real(*a))
+    header = {"sampling_rate": fs, "starttime_ns": int(tr.stats.starttime.ns)}
+    for pre, hi in ((0, 50_000), (0, 7), (12_345, 30_001), (49_999, 50_000)):
+        b = sp._Block(lo=pre, hi=hi, keep=(pre, hi), state=None, pre=pre, path=path,
+                      trace_id=tr.id, header=header, settings=Detection(), threshold=None,
+                      roles=None, inputs=None, rate=None)
+        np.testing.assert_array_equal(sp._block_samples(b), x[pre:hi])
+    if fs == 1e6 and suffix == ".h5":
+        assert opened == []
+    if suffix == ".mseed":
+        assert len(opened) == 4

@@ -285,6 +285,7 @@ def test_a_restarted_taper_pool_gives_the_same_tapers(monkeypatch):
     w = HitWindows(start=starts, trigger=starts, peak=starts, end=starts + lengths - 1)
     whole = hit_features(x, w, fs=fs, threshold_V=None, batch_samples=200)
     monkeypatch.setattr(fmod, "_TAPER_POOL_SAMPLES", 32)
+    monkeypatch.setattr(fmod, "_TAPER_POOLS", {})  # the pool is per process: start afresh
     small = hit_features(x, w, fs=fs, threshold_V=None, batch_samples=200)
     for k, (s, m) in enumerate(zip(starts.tolist(), lengths.tolist(), strict=True)):
         size = int(2 ** np.ceil(np.log2(m)))
@@ -468,6 +469,7 @@ def test_a_taper_pool_restarted_at_its_exact_size(monkeypatch):
                    end=[s + m - 1 for s, m in zip(starts, lengths, strict=True)])
     assert feature_batches(w, n_x=500, batch_samples=120) == [(0, 2), (2, 4)]  # the setup
     monkeypatch.setattr(fmod, "_TAPER_POOL_SAMPLES", 32)
+    monkeypatch.setattr(fmod, "_TAPER_POOLS", {})  # the pool is per process: start afresh
     df = hit_features(x, w, fs=1e6, threshold_V=None, batch_samples=120)
     for k, (s, m) in enumerate(zip(starts, lengths, strict=True)):
         size = int(2 ** np.ceil(np.log2(m)))
