@@ -205,11 +205,10 @@ def _run_detect(args: argparse.Namespace) -> int:
         roles=None if args.roles == "all" else tuple(r for r in args.roles.split(",") if r),
         sampling_rate_Hz=args.sampling_rate_Hz,
         displacement_rate_m_per_s=args.displacement_rate,
-        chunk_samples=args.chunk_samples, progress=args.progress,
+        chunk_samples=args.chunk_samples, progress=args.progress, frame=False,
         **_given(args, list(Detection.option_names())),
     )
-    n_traces = cat.trace_id.nunique()
-    print(f"{len(cat)} hits on {n_traces} trace(s) -> {args.output}")
+    print(f"{len(cat)} hits on {len(cat.trace_ids)} trace(s) -> {args.output}")
     return 0
 
 
@@ -500,6 +499,24 @@ def _unlog(handlers: list[logging.Handler], levels: dict[str, int]) -> None:
         h.close()
 
 
+def _command_gc() -> None:
+    """Garbage collection in a command's own process, which ends with the command.
+
+    Start-up leaves ~170 000 long-lived objects that the collector tracks (the imports,
+    numba's typing and target registries): the default thresholds traverse them again and
+    again (~0.15 s of CPU in ``aeproc detect`` on a small file), and the interpreter's exit
+    frees them one by one (~0.3 s). Young collections are made 10x rarer, and whatever is
+    alive at exit is frozen, left to the operating system (the commands close their files
+    themselves; the atexit handlers registered before this one still run after it, and the
+    standard streams are flushed).
+    """
+    import atexit
+    import gc
+
+    gc.set_threshold(10_000, 10, 10)
+    atexit.register(gc.freeze)  # atexit runs its handlers last-registered first
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI; return the exit status (0 success, 2 user error, 130 interrupted)."""
     from aeproc.core.outputs import terminate_as_interrupt
@@ -518,6 +535,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     if argv is None:  # the real command line (not a host program calling main()):
         terminate_as_interrupt()  # `kill` cleans up temporaries like Ctrl-C does
+        _command_gc()
     try:
         return int(args.func(args) or 0)
     except (ValueError, OSError, KeyError) as exc:

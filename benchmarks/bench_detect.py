@@ -30,6 +30,7 @@ Tables:
 Usage::
 
     .venv/bin/python benchmarks/bench_detect.py [--quick]
+    .venv/bin/python benchmarks/bench_detect.py --startup   # the start-up rows alone
 """
 
 from __future__ import annotations
@@ -303,7 +304,8 @@ def _worker_warm_detect(h5: str) -> dict:
 
 
 #: A fresh process running `aeproc detect` on a small file, the first call of every compiled
-#: kernel timed by wrapping numba's dispatcher (what the kernels cost at start-up).
+#: kernel timed by wrapping numba's dispatcher (what the kernels cost at start-up); CPU
+#: (process) time at the end, and which of the heavy modules the command imported.
 _STARTUP_CODE = """
 import json, sys, time
 T = time.perf_counter
@@ -324,12 +326,43 @@ try:
     main(['detect', sys.argv[1], '-o', sys.argv[2]])
 except SystemExit:
     pass
-print(json.dumps({'total': T() - t0, 'numba': t_numba, 'cli': t_imp, 'loads': loads}))
+print(json.dumps({'total': T() - t0, 'numba': t_numba, 'cli': t_imp, 'loads': loads,
+                  'cpu': time.process_time(),
+                  'modules': sorted(m for m in STARTUP_MODULES if m in sys.modules)}))
+"""
+
+#: Modules whose presence in the `aeproc detect` process the start-up rows report.
+STARTUP_MODULES = ("pandas", "pyarrow", "numba", "scipy.fft", "scipy.linalg", "scipy.special",
+                   "cffi", "pycparser", "obspy.signal", "matplotlib", "scipy.signal")
+
+#: The start-up budget of `aeproc detect`, in the order the command pays it: the CPU time of
+#: each import after the previous ones (``scipy.linalg``: numba's BLAS check when its target
+#: loads; ``cffi``: numba's CFFI typing, which parses C declarations with ``pycparser``), then
+#: the first dispatch of a cached kernel (numba's registries, LLVM and NRT set-up).
+_BUDGET_CODE = """
+import json, time
+T = time.process_time
+out, t0 = {"interpreter (to the first line)": T()}, T()
+for name in ("numpy", "pandas", "obspy", "h5py", "numba", "scipy.fft", "scipy.linalg",
+             "cffi"):
+    __import__(name)
+    if name == "cffi":
+        import cffi
+        cffi.FFI()  # what numba.core.typing.cffi_utils does on import (pycparser)
+    t = T(); out["import " + name] = t - t0; t0 = t
+from aeproc.detection._feature_kernels import peaks
+import numpy as np
+peaks(np.zeros(4, np.float32), np.zeros(1, np.int64), np.ones(1, np.int64), -1,
+      np.zeros(1, np.int64))
+out["first numba dispatch (cached kernel)"] = T() - t0
+print(json.dumps(out))
 """
 
 
-def _startup_rows(folder: Path, repeat: int = 3) -> dict:
-    """Median start-up of `aeproc detect` on a 2·10⁵-sample file, kernel by kernel."""
+def _startup_rows(folder: Path, repeat: int = 5) -> dict:
+    """Start-up of `aeproc detect` on a 2·10⁵-sample file (fresh processes, best of
+    ``repeat``): the whole command's wall and CPU time, its import budget (CPU, each import
+    after the previous ones), and the first call of each compiled kernel (median)."""
     from obspy import Stream, Trace, UTCDateTime
 
     from aeproc.io.hdf5 import write_stream
@@ -338,20 +371,67 @@ def _startup_rows(folder: Path, repeat: int = 3) -> dict:
     tr = Trace(_generate(200_000, seed=9, rate_per_s=CLI_RATE_PER_S),
                header={"sampling_rate": FS, "starttime": UTCDateTime(2024, 1, 1)})
     write_stream(Stream([tr]), tiny)
-    runs = []
-    for k in range(repeat + 1):  # the first run may write numba's caches: not counted
-        out = subprocess.run([sys.executable, "-c", _STARTUP_CODE, str(tiny),
-                              str(folder / "tiny_cat.h5")], capture_output=True, text=True,
-                             check=False)
+    aeproc = str(Path(sys.executable).with_name("aeproc"))
+    cmd = [aeproc, "detect", str(tiny), "-o", str(folder / "tiny_cat.h5")]
+    _time_cpu(cmd, repeat=1)  # the first run may write numba's caches: not counted
+    runs, best, budgets = [], [float("inf"), float("inf")], []
+    for _ in range(repeat):  # interleaved: each round sees the same load
+        w, c = _time_cpu(cmd, repeat=1)
+        best = [min(best[0], w), min(best[1], c)]
+        out = subprocess.run([sys.executable, "-c", _STARTUP_CODE.replace(
+            "STARTUP_MODULES", repr(STARTUP_MODULES)), str(tiny), str(folder / "tiny_cat.h5")],
+            capture_output=True, text=True, check=False)  # fmt: skip
         if out.returncode != 0:
             raise RuntimeError(out.stderr[-3000:])
-        if k:
-            runs.append(json.loads(out.stdout.strip().splitlines()[-1]))
+        runs.append(json.loads(out.stdout.strip().splitlines()[-1]))
+        budgets.append(json.loads(subprocess.run(
+            [sys.executable, "-c", _BUDGET_CODE], capture_output=True, text=True,
+            check=True).stdout.strip().splitlines()[-1]))  # fmt: skip
     med = lambda vals: float(np.median(list(vals)))  # noqa: E731
     names = sorted({n for r in runs for n in r["loads"]})
-    return {"total": med(r["total"] for r in runs), "numba": med(r["numba"] for r in runs),
-            "cli": med(r["cli"] for r in runs),
-            "loads": {n: med(r["loads"].get(n, 0.0) for r in runs) for n in names}}
+    return {"wall": best[0], "cpu": best[1], "total": med(r["total"] for r in runs),
+            "numba": med(r["numba"] for r in runs), "cli": med(r["cli"] for r in runs),
+            "loads": {n: med(r["loads"].get(n, 0.0) for r in runs) for n in names},
+            "budget": {k: min(b[k] for b in budgets) for k in budgets[0]},
+            "modules": runs[-1]["modules"], "load": os.getloadavg(),
+            "pyc": not os.environ.get("PYTHONDONTWRITEBYTECODE")}
+
+
+def _absent(step: str, start: dict) -> bool:
+    """Whether the budget's ``import X`` step is a module the command did not import."""
+    name = step.removeprefix("import ")
+    return name in STARTUP_MODULES and name not in start["modules"]
+
+
+def _startup_lines(start: dict) -> list[str]:
+    """The markdown of :func:`_startup_rows`."""
+    budget = start["budget"]
+    return [
+        "### Start-up: `aeproc detect` on a 2·10⁵-sample file (numba caches warm)",
+        "",
+        f"Fresh processes, interleaved, best of 5 (load average {start['load'][0]:.1f}; "
+        f"bytecode caches {'written' if start['pyc'] else 'off: PYTHONDONTWRITEBYTECODE'}): "
+        f"whole command {start['wall']:.2f} s wall, {start['cpu']:.2f} s CPU. It imports "
+        f"{', '.join(f'`{m}`' for m in start['modules'])}.",
+        "",
+        "| start-up step (CPU, each after the ones above) | CPU (s) |",
+        "|---|---:|",
+        *(f"| {k}{' (not imported by the command)' if _absent(k, start) else ''} | {v:.3f} |"
+          for k, v in budget.items()),
+        f"| together (what the command imports) | "
+        f"{sum(v for k, v in budget.items() if not _absent(k, start)):.3f} |",
+        "",
+        f"Median wall times in the command's process: `import numba` {start['numba']:.2f} s, "
+        f"`import aeproc.cli` (numba included) {start['cli']:.2f} s, the whole command "
+        f"{start['total']:.2f} s. First call of each compiled kernel (the first pays numba's "
+        "one-off target set-up):",
+        "",
+        "| kernel | first call (s) |",
+        "|---|---:|",
+        *(f"| `{k}` | {v:.3f} |" for k, v in sorted(start["loads"].items(),
+                                                    key=lambda t: -t[1])),
+        "",
+    ]
 
 
 def _time_command(argv: list[str], repeat: int = 3) -> tuple[float, str]:
@@ -631,18 +711,7 @@ def main(quick: bool = False) -> str:
         f"{warm['cpu_s']['obspy'] / warm['cpu_s']['detect']:.2f}).",
         "",
         *_floor_lines(floor),
-        "### Start-up: `aeproc detect` on a 2·10⁵-sample file (numba caches warm)",
-        "",
-        f"Fresh process, median of 3: whole command {start['total']:.2f} s, `import numba` "
-        f"{start['numba']:.2f} s, `import aeproc.cli` (numba included) {start['cli']:.2f} s. "
-        "First call of each compiled kernel (the first pays numba's one-off target set-up: "
-        "registries, `scipy.linalg` for its BLAS check, `cffi`/`pycparser`, LLVM):",
-        "",
-        "| kernel | first call (s) |",
-        "|---|---:|",
-        *(f"| `{k}` | {v:.3f} |" for k, v in sorted(start["loads"].items(),
-                                                    key=lambda t: -t[1])),
-        "",
+        *_startup_lines(start),
         f"### STA/LTA fidelity ({fid['n']:.2g}-sample excerpt; error = max |cf/cf_ref − 1| "
         "against ObsPy on the whole float64 excerpt)",
         "",
@@ -673,5 +742,8 @@ if __name__ == "__main__":
         _write_cli_record(int(sys.argv[2]), Path(sys.argv[3]))
     elif len(sys.argv) >= 2 and sys.argv[1] == "--generate":
         _write(int(sys.argv[2]), Path(sys.argv[3]))
+    elif len(sys.argv) >= 2 and sys.argv[1] == "--startup":  # the start-up rows alone
+        with tempfile.TemporaryDirectory(prefix="bench_detect_") as tmp:
+            print("\n".join(_startup_lines(_startup_rows(Path(tmp)))))
     else:
         print(main(quick="--quick" in sys.argv))

@@ -1,7 +1,9 @@
 """A catalog written in parts: what :func:`aeproc.detection.catalog.save` writes, streamed.
 
-:class:`CatalogWriter` takes the catalog's rows in consecutive parts (DataFrames with the
-same columns and dtypes) and writes them as they come: CSV lines appended (the SHA-256 of
+:class:`CatalogWriter` takes the catalog's rows in consecutive parts (DataFrames, or dicts of
+column arrays — numbers, or object arrays of str for the frame's ``str`` columns — with the
+same columns and dtypes) and writes them as they come (an HDF5 catalog from such dicts
+without pandas): CSV lines appended (the SHA-256 of
 the bytes computed on the way, the sidecar written at the end), Parquet row groups
 (``pyarrow.parquet.ParquetWriter``), HDF5 datasets (the parts are held until they make a
 chunk's worth of rows, :data:`_H5_CHUNK_ROWS`: a smaller catalog is written at the close as
@@ -21,14 +23,17 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import json
+from collections.abc import Mapping
 from pathlib import Path
 from types import TracebackType
-from typing import Any
-
-import pandas as pd
+from typing import TYPE_CHECKING, Any
 
 from aeproc.core._util import atomic_path
 from aeproc.core.errors import AeprocError
+
+if TYPE_CHECKING:
+    import numpy as np
+    import pandas as pd
 
 __all__ = ["CatalogWriter"]
 
@@ -55,6 +60,7 @@ class CatalogWriter:
     Examples
     --------
     >>> import tempfile, pathlib
+    >>> import pandas as pd
     >>> from aeproc.detection.catalog import load
     >>> p = pathlib.Path(tempfile.mkdtemp()) / "c.csv"
     >>> with CatalogWriter(p, n_rows=3, attrs={"a": 1}) as wr:
@@ -79,30 +85,35 @@ class CatalogWriter:
         self._fh: Any = None
         self._sha: Any = None
         self._spool: Path | None = None  # Parquet row groups before the count is known
-        self._held: list[pd.DataFrame] | None = []  # HDF5 parts before the datasets exist
+        self._held: list[Any] | None = []  # HDF5 parts before the datasets exist
         self._header = False  # CSV: the header line written
 
     def __enter__(self) -> CatalogWriter:
         self._tmp = self._stack.enter_context(atomic_path(self.path))
         return self
 
-    def write(self, part: pd.DataFrame) -> None:
+    def write(self, part: pd.DataFrame | Mapping[str, np.ndarray]) -> None:
         """Append the rows of ``part`` (same columns and dtypes as the first part)."""
-        from aeproc.detection.catalog import _bare, _meta
+        from aeproc.detection.catalog import _bare, _frame_of, _meta, _meta_columns, _n_rows
 
-        df = _bare(part)  # pandas copies attrs on every column access: none here
-        meta = _meta(df, self.attrs)  # checks the columns' contents, as save() does
+        if isinstance(part, Mapping):
+            meta = _meta_columns(part, self.attrs)  # checks the columns' contents
+            df = part if self.kind == "hdf5" else _frame_of(part)
+        else:
+            df = _bare(part)  # pandas copies attrs on every column access: none here
+            meta = _meta(df, self.attrs)  # checks the columns' contents, as save() does
         if self.meta is None:
             self.meta = {**meta, "n_rows": self.n_rows}
             self._open(df)
         elif (meta["columns"], meta["dtypes"]) != (self.meta["columns"], self.meta["dtypes"]):
             raise AeprocError(f"catalog part for {str(self.path)!r} has columns/dtypes "
                               f"{meta['dtypes']}, the first part {self.meta['dtypes']}")
-        if self.n_rows is not None and self.written + len(df) > self.n_rows:
+        n = _n_rows(df)
+        if self.n_rows is not None and self.written + n > self.n_rows:
             raise AeprocError(f"catalog {str(self.path)!r}: more rows than the {self.n_rows} "
                               "declared")
         {"csv": self._csv, "parquet": self._parquet, "hdf5": self._hdf5}[self.kind](df)
-        self.written += len(df)
+        self.written += n
 
     def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
                  tb: TracebackType | None) -> None:
@@ -125,7 +136,7 @@ class CatalogWriter:
 
     # --- formats -------------------------------------------------------------------------
 
-    def _open(self, df: pd.DataFrame) -> None:
+    def _open(self, df: Any) -> None:
         assert self._tmp is not None
         assert self.meta is not None
         if self.kind == "csv":
@@ -144,7 +155,7 @@ class CatalogWriter:
         else:
             self._open_hdf5(df)
 
-    def _open_hdf5(self, df: pd.DataFrame) -> None:
+    def _open_hdf5(self, df: Any) -> None:
         import h5py
 
         from aeproc.detection.catalog import _copy_other_groups
@@ -169,21 +180,23 @@ class CatalogWriter:
             table = pa.Table.from_pandas(df, preserve_index=False)
             self._fh.write_table(table.cast(self._schema))
 
-    def _hdf5(self, df: pd.DataFrame) -> None:
+    def _hdf5(self, df: Any) -> None:
+        from aeproc.detection.catalog import _n_rows
+
         if self._held is None:
             self._append(df, self.written)
             return
         self._held.append(df)
-        if sum(len(p) for p in self._held) >= _H5_CHUNK_ROWS:
+        if sum(_n_rows(p) for p in self._held) >= _H5_CHUNK_ROWS:
             self._resizable(self._held)
             self._held = None
 
-    def _resizable(self, parts: list[pd.DataFrame]) -> None:
+    def _resizable(self, parts: list[Any]) -> None:
         """The catalog's resizable datasets, with the rows of the held ``parts``."""
-        from aeproc.detection.catalog import _h5_describe, _h5_dtype
+        from aeproc.detection.catalog import _h5_describe, _h5_dtype, _n_rows
 
         first = parts[0]
-        for c in first.columns:
+        for c in first:
             ds = self._group.create_dataset(str(c), shape=(0,), maxshape=(None,),
                                             dtype=_h5_dtype(first[c]),
                                             chunks=(_H5_CHUNK_ROWS,))
@@ -191,18 +204,18 @@ class CatalogWriter:
         n0 = 0
         for p in parts:
             self._append(p, n0)
-            n0 += len(p)
+            n0 += _n_rows(p)
 
-    def _append(self, df: pd.DataFrame, n0: int) -> None:
-        """Write the rows of ``df`` as the catalog's rows from ``n0`` on."""
-        from aeproc.detection.catalog import _h5_values
+    def _append(self, df: Any, n0: int) -> None:
+        """Write the rows of ``df`` (a frame or a dict of arrays) as the rows from ``n0`` on."""
+        from aeproc.detection.catalog import _h5_values, _n_rows
 
-        n1 = n0 + len(df)
-        for c in df.columns:
+        n = _n_rows(df)
+        for c in df:
             ds = self._group[str(c)]
-            ds.resize((n1,))
-            if len(df):
-                ds[n0:n1] = _h5_values(df[c])
+            ds.resize((n0 + n,))
+            if n:
+                ds[n0:n0 + n] = _h5_values(df[c])
 
     def _close(self) -> None:
         assert self.meta is not None

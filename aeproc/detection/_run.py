@@ -11,7 +11,6 @@ from collections.abc import Mapping, Sequence
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import pandas as pd
 
 from aeproc.core._util import get_logger
 from aeproc.core._version import __version__
@@ -36,6 +35,7 @@ from aeproc.detection.tails import tail_energies
 from aeproc.settings.detection import DEFAULT_THRESHOLD_SIGMA, Detection
 
 if TYPE_CHECKING:
+    import pandas as pd
     from obspy import Stream, Trace
 
 log = get_logger("aeproc.detection.detector")
@@ -201,9 +201,16 @@ class _Run:
         return edges, sig, levels
 
 
+#: The catalog's first columns, in this order (then the rows' own, in theirs).
+LEAD = ("trace_id", "role", "hit_id", "event_id", "onset_sample", "onset_ns", "onset_s",
+        "displacement_m")
+
+
 def _assemble(frames: list[pd.DataFrame], s: Detection, record_start_ns: int,
               rate: float | None) -> pd.DataFrame:
     """One catalog in time order with ids, record times and displacements."""
+    import pandas as pd
+
     # default bands follow each trace's rate: traces of different rates give different
     # columns, and the catalog holds their union (NaN where a trace has no such band)
     bands_cols = [band_column(lo, hi) for lo, hi in s.features.bands_kHz or ()]
@@ -216,9 +223,7 @@ def _assemble(frames: list[pd.DataFrame], s: Detection, record_start_ns: int,
     cat["onset_ns"] = cat["onset_ns"].astype(np.int64)
     cat["onset_s"] = (cat["onset_ns"].to_numpy() - record_start_ns) / 1e9
     cat["displacement_m"] = cat["onset_s"] * rate if rate is not None else np.nan
-    lead = ["trace_id", "role", "hit_id", "event_id", "onset_sample", "onset_ns", "onset_s",
-            "displacement_m"]  # fmt: skip
-    return cat[lead + [c for c in cat.columns if c not in lead]]
+    return cat[list(LEAD) + [c for c in cat.columns if c not in LEAD]]
 
 
 def _warn_windows(w: HitWindows, s: Detection, *, fs: float, n: int, name: str,
@@ -294,6 +299,8 @@ def _windows(x: np.ndarray, *, fs: float, s: Detection, threshold_V: float | Non
 
 def _ids(trace_id: Any, attrs: dict[str, Any]) -> pd.DataFrame:
     """The ``trace_id`` column of a written catalog, as a categorical frame with its attrs."""
+    import pandas as pd
+
     out = pd.DataFrame({"trace_id": pd.Categorical(trace_id)})
     out.attrs = attrs
     return out

@@ -9,16 +9,16 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import pandas as pd
 
 from aeproc.core.timing import onset_ns_from
 from aeproc.detection.aic import aic_onsets
-from aeproc.detection.features import hit_features
+from aeproc.detection.features import hit_feature_columns
 from aeproc.detection.hits import HitWindows, seconds_to_samples
 from aeproc.detection.noise import TraceThreshold
 from aeproc.settings.detection import Detection
 
 if TYPE_CHECKING:
+    import pandas as pd
     from obspy import Trace
 
 
@@ -102,6 +102,12 @@ class _SegHits:
 
     def frame(self, rows: np.ndarray | None = None) -> pd.DataFrame:
         """The catalog rows (before :func:`_assemble`) of all hits or of ``rows``."""
+        from aeproc.detection.catalog import _frame_of
+
+        return _frame_of(self.columns(rows))
+
+    def columns(self, rows: np.ndarray | None = None) -> dict[str, np.ndarray]:
+        """:meth:`frame` as column arrays (``trace_id`` and ``role``: object arrays of str)."""
         def take(v: np.ndarray) -> np.ndarray:
             return v if rows is None else v[rows]
 
@@ -111,7 +117,7 @@ class _SegHits:
         x, kw = self.seg.data, {"fs": self.fs, "gain_dB": self.gain_dB,
                                 "features": self.features, "name": self.name}
         if self.levels is None:
-            f = hit_features(x, w, threshold_V=self.threshold_V, **kw)
+            f = hit_feature_columns(x, w, threshold_V=self.threshold_V, **kw)
         else:  # counts at each hit's own window's threshold
             f = _features_by_window(x, w, self.levels[0], self.levels[1], **kw)
         f["aic_onset_sample"] = take(self.aic)
@@ -119,13 +125,13 @@ class _SegHits:
             f[c] = take(v)
         if self.aic_onset:
             f["onset_sample"] = take(self.aic)
-        f["onset_ns"] = onset_ns_from(self.seg.stats.starttime.ns, f["onset_sample"].to_numpy(),
-                                      fs=self.fs)
+        f["onset_ns"] = np.asarray(onset_ns_from(self.seg.stats.starttime.ns, f["onset_sample"],
+                                                 fs=self.fs), dtype=np.int64).reshape(-1)
         for c in _SAMPLE_COLUMNS:
             f[c] = f[c] + self.offset
-        f.insert(0, "trace_id", self.tid)
-        f.insert(1, "role", self.role)
-        return f
+        n = len(w)
+        return {"trace_id": np.full(n, self.tid, dtype=object),
+                "role": np.full(n, self.role, dtype=object), **f}
 
 
 def _window_of(edges: np.ndarray, i: np.ndarray) -> np.ndarray:
@@ -134,17 +140,20 @@ def _window_of(edges: np.ndarray, i: np.ndarray) -> np.ndarray:
 
 
 def _features_by_window(x: Any, w: HitWindows, edges: np.ndarray, levels: np.ndarray, *,
-                        fs: float, gain_dB: float, features: Any, name: str) -> pd.DataFrame:
-    """:func:`hit_features` with each hit's counts at its own window's threshold."""
+                        fs: float, gain_dB: float, features: Any, name: str
+                        ) -> dict[str, np.ndarray]:
+    """:func:`~aeproc.detection.features.hit_feature_columns` with each hit's counts at its
+    own window's threshold."""
     win = _window_of(edges, w.trigger)
     parts = []
     for k in np.unique(win).tolist() or [0]:
         rows = np.flatnonzero(win == k)
         sub = HitWindows(start=w.start[rows], trigger=w.trigger[rows], peak=w.peak[rows],
                          end=w.end[rows])
-        parts.append(hit_features(x, sub, fs=fs, threshold_V=float(levels[k]), gain_dB=gain_dB,
-                                  features=features, name=name))
-    return pd.concat(parts, ignore_index=True)  # windows in time order: hits stay in order
+        parts.append(hit_feature_columns(x, sub, fs=fs, threshold_V=float(levels[k]),
+                                         gain_dB=gain_dB, features=features, name=name))
+    # windows in time order: hits stay in order
+    return {c: np.concatenate([q[c] for q in parts]) for c in parts[0]}
 
 
 def _repick(x: Any, w: HitWindows, aic: np.ndarray, before: HitWindows, kept: np.ndarray,

@@ -30,11 +30,15 @@ bit. What a hit's results depend on outside its superblock is carried:
   (:func:`aeproc.detection.aic.aic_windows`), or is its trigger. A violation of this
   invariant is a bug, reported as an error naming the trace (never a wrong catalog).
 - **Columns**: traces whose columns differ (default partial-power bands follow each
-  trace's rate) give the whole frame's union of columns: every part is concatenated after
-  :func:`_template`, the zero-row concatenation of every segment's columns in the whole
-  frame's order, so each part has the union's columns, order and dtypes (pandas' common
-  dtype of a column over all segments; a trace without the column is NaN there, as in the
-  whole frame's ``pd.concat``).
+  trace's rate) give the whole frame's union of columns: every part is conformed to
+  :func:`_template`, the union of every segment's columns in the whole frame's order, so
+  each part has the union's columns, order and dtypes (the common dtype of a column over
+  all segments; a trace without the column is NaN there, as in the whole frame's
+  ``pd.concat``).
+- **No pandas**: the parts are dicts of column arrays (``_SegHits.columns``), assembled and
+  written as such (:class:`~aeproc.detection._catalog_writer.CatalogWriter` writes HDF5 from
+  them; CSV and Parquet through the frame they stand for), so ``aeproc detect -o x.h5``
+  does not import pandas (~0.3 s of start-up).
 - **Noise track**: with ``noise_window_s`` and a sigma-based threshold, the threshold
   detector follows the track block by block (``iter_threshold_hits(threshold_track=)``)
   and each hit's counts use its own window's threshold, as in the whole frame.
@@ -45,15 +49,15 @@ No case falls back to assembling the catalog in memory.
 from __future__ import annotations
 
 from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import pandas as pd
 
 from aeproc.core._util import get_logger
 from aeproc.core.errors import AeprocError
 from aeproc.detection._run import (
-    _assemble,
+    LEAD,
     _attrs,
     _ids,
     _prepare,
@@ -69,6 +73,7 @@ from aeproc.detection.tails import TAIL_COLUMNS, tail_energies
 if TYPE_CHECKING:
     import os
 
+    import pandas as pd
     from obspy import Stream, Trace
 
     from aeproc.settings.detection import Detection
@@ -82,12 +87,17 @@ SUPERBLOCK_SAMPLES = 1 << 24
 _NEVER = np.iinfo(np.int64).min
 
 
+#: A catalog part: column name → array (numbers, or object arrays of str), all one length.
+Cols = dict[str, np.ndarray]
+
+
 def write_catalog(data: Stream | Trace, settings: Detection | None, *,
                   output: str | os.PathLike[str], roles: Sequence[str] | None,
                   rate: float | None, chunk_samples: int | None, progress: bool,
                   inputs: list[dict[str, Any]] | None, part_rows: int,
-                  options: dict[str, Any]) -> pd.DataFrame:
-    """:func:`aeproc.detection.detector.detect_to_file` (module docstring)."""
+                  options: dict[str, Any], frame: bool = True) -> pd.DataFrame | Written:
+    """:func:`aeproc.detection.detector.detect_to_file` (module docstring); ``frame=False``:
+    the :class:`Written` summary instead of the ``trace_id`` frame (no pandas for HDF5)."""
     from aeproc.detection._catalog_writer import CatalogWriter
 
     s, by_id = _prepare(data, settings, roles, rate, options)
@@ -99,38 +109,121 @@ def write_catalog(data: Stream | Trace, settings: Detection | None, *,
         attrs = {**attrs, "event_window_s": float(s.event_window_s)}
     template = _template([p for ps in plans.values() for p in ps], s)
     tids = sorted(plans)
-    streams = [_trace_rows(run, tid, ps) for tid, ps in plans.items()]
+    code_of = {t: i for i, t in enumerate(tids)}
+    streams = [_trace_rows(run, tid, ps, template) for tid, ps in plans.items()]
     events = _Events(s.event_window_s)
     codes: list[np.ndarray] = []
     n_rows, step = 0, max(int(part_rows), 1)
     with CatalogWriter(output, n_rows=None, attrs=attrs) as wr:
         for frames in _merged(streams):
-            cat = _assemble([template, *frames], s, record_start_ns, rate)
-            cat["hit_id"] = np.arange(n_rows, n_rows + len(cat), dtype=np.int64)
-            cat["event_id"] = events.ids(cat["onset_ns"].to_numpy())
-            for r0 in range(0, len(cat), step):
-                wr.write(cat.iloc[r0:r0 + step])
-            n_rows += len(cat)
-            codes.append(pd.Categorical(cat["trace_id"], categories=tids).codes)
+            cat = _assemble(frames, template, record_start_ns, rate)
+            n = _len(cat)
+            cat["hit_id"] = np.arange(n_rows, n_rows + n, dtype=np.int64)
+            cat["event_id"] = events.ids(cat["onset_ns"])
+            for r0 in range(0, n, step):
+                wr.write(_rows(cat, r0, r0 + step))
+            n_rows += n
+            codes.append(np.fromiter((code_of[t] for t in cat["trace_id"]), dtype=np.int64,
+                                     count=n))
         if not n_rows:  # no hit: one empty part, the whole frame's columns
-            wr.write(_assemble([template], s, record_start_ns, rate))
-    code = np.concatenate(codes) if codes else np.empty(0, dtype=np.int8)
+            wr.write(_assemble([], template, record_start_ns, rate))
+    code = np.concatenate(codes) if codes else np.empty(0, dtype=np.int64)
+    if not frame:
+        return Written(n_hits=len(code),
+                       trace_ids=tuple(tids[i] for i in np.unique(code).tolist()), attrs=attrs)
+    import pandas as pd
+
     return _ids(pd.Categorical.from_codes(code, categories=tids), attrs)
 
 
-def _template(every: list[_SegPlan], s: Detection) -> pd.DataFrame:
-    """The whole frame's columns and dtypes, no row: every segment's rows without a hit,
-    concatenated in the whole frame's order (traces, then segments). Concatenated before a
-    part's rows, it gives the part the union of the traces' columns, in the whole frame's
-    order, with pandas' common dtype of each column over all segments (module docstring)."""
-    return pd.concat([_empty(p, s) for p in every], ignore_index=True)
+@dataclass(frozen=True)
+class Written:
+    """What a streamed catalog holds, without its rows (:func:`write_catalog` with
+    ``frame=False``, what ``aeproc detect`` reports).
+
+    Attributes
+    ----------
+    n_hits : int
+        The catalog's rows (also ``len()``).
+    trace_ids : tuple of str
+        The traces with at least one hit, sorted.
+    attrs : dict
+        The catalog's attrs.
+    """
+
+    n_hits: int
+    trace_ids: tuple[str, ...]
+    attrs: dict[str, Any]
+
+    def __len__(self) -> int:
+        return self.n_hits
 
 
-def _empty(p: _SegPlan, s: Detection) -> pd.DataFrame:
+def _len(part: Cols) -> int:
+    return len(part["onset_ns"])
+
+
+def _rows(part: Cols, a: int, b: int | None = None) -> Cols:
+    """Rows ``a:b`` of a part (views)."""
+    return {c: v[a:b] for c, v in part.items()}
+
+
+def _template(every: list[_SegPlan], s: Detection) -> dict[str, np.dtype]:
+    """The whole frame's columns and dtypes: the union of every segment's columns in the
+    whole frame's order (traces, then segments; each column where it first appears), each
+    with the common dtype of the segments' (a segment without the column has NaNs there,
+    float64), as pandas' concatenation of the segments' zero-row frames gives them (module
+    docstring)."""
+    cols = [_empty_columns(p, s) for p in every]
+    out: dict[str, np.dtype] = {}
+    for c in (c for part in cols for c in part):
+        if c not in out:
+            out[c] = np.result_type(*(part[c].dtype if c in part else np.float64
+                                      for part in cols))
+    return out
+
+
+def _empty_columns(p: _SegPlan, s: Detection) -> Cols:
     """A segment's catalog rows without a hit (its columns and dtypes)."""
     e = np.empty(0, dtype=np.int64)
     cols = {c: e if c == "tail_end_sample" else np.empty(0) for c in TAIL_COLUMNS}
-    return p.hits(HitWindows.empty(), e, cols, aic_onset=s.picking.onset == "aic").frame()
+    return p.hits(HitWindows.empty(), e, cols, aic_onset=s.picking.onset == "aic").columns()
+
+
+def _empty(p: _SegPlan, s: Detection) -> pd.DataFrame:
+    """:func:`_empty_columns` as the frame they stand for (what the template's rule is
+    checked on: the dtypes of rows with hits)."""
+    from aeproc.detection.catalog import _frame_of
+
+    return _frame_of(_empty_columns(p, s))
+
+
+def _conform(part: Cols, template: dict[str, np.dtype]) -> Cols:
+    """``part`` with the template's columns, order and dtypes (NaN where it has none)."""
+    n = _len(part)
+    return {c: part[c].astype(dt, copy=False) if c in part else np.full(n, np.nan, dtype=dt)
+            for c, dt in template.items()}
+
+
+def _assemble(parts: list[Cols], template: dict[str, np.dtype], record_start_ns: int,
+              rate: float | None) -> Cols:
+    """:func:`aeproc.detection._run._assemble` of parts conformed to the template: the rows
+    in ``(onset_ns, trace_id)`` order (stable), record times and displacements, the
+    :data:`~aeproc.detection._run.LEAD` columns first (ids to be set by the caller)."""
+    cat = {c: (np.concatenate([p[c] for p in parts]) if parts else np.empty(0, dtype=dt))
+           for c, dt in template.items()}
+    n = len(cat["onset_ns"])
+    if n:
+        _, tcode = np.unique(cat["trace_id"], return_inverse=True)
+        order = np.lexsort((tcode.reshape(-1), cat["onset_ns"]))  # stable, onset first
+        cat = {c: v[order] for c, v in cat.items()}
+    cat["hit_id"] = np.arange(n, dtype=np.int64)
+    cat["event_id"] = np.full(n, -1, dtype=np.int64)
+    cat["onset_ns"] = cat["onset_ns"].astype(np.int64)
+    cat["onset_s"] = (cat["onset_ns"] - record_start_ns) / 1e9
+    cat["displacement_m"] = (cat["onset_s"] * rate if rate is not None
+                             else np.full(n, np.nan))
+    return {c: cat[c] for c in (*LEAD, *(c for c in cat if c not in LEAD))}
 
 
 class _Events:
@@ -161,15 +254,18 @@ class _Events:
         return out
 
 
-def _trace_rows(run: _Run, tid: str, plans: list[_SegPlan]) -> Iterator[list[pd.DataFrame]]:
-    """One trace's catalog rows (before :func:`_assemble`), segment after segment, a
-    superblock at a time, in time order (the invariant of the module docstring, checked:
-    its violation is an :class:`~aeproc.core.errors.AeprocError` naming the trace)."""
+def _trace_rows(run: _Run, tid: str, plans: list[_SegPlan],
+                template: dict[str, np.dtype]) -> Iterator[list[Cols]]:
+    """One trace's catalog rows (before :func:`_assemble`, conformed to the template),
+    segment after segment, a superblock at a time, in time order (the invariant of the
+    module docstring, checked: its violation is an :class:`~aeproc.core.errors.AeprocError`
+    naming the trace)."""
     last = _NEVER
     for p in plans:
         for frames in _segment_rows(run, p):
+            frames = [_conform(f, template) for f in frames]
             for f in frames:
-                t = f["onset_ns"].to_numpy()
+                t = f["onset_ns"]
                 if len(t) and (t[0] < last or (np.diff(t) < 0).any()):
                     k = int(np.flatnonzero(np.diff(np.r_[last, t]) < 0)[0])
                     raise AeprocError(
@@ -181,12 +277,12 @@ def _trace_rows(run: _Run, tid: str, plans: list[_SegPlan]) -> Iterator[list[pd.
             yield frames
 
 
-def _merged(streams: list[Iterator[list[pd.DataFrame]]]) -> Iterator[list[pd.DataFrame]]:
+def _merged(streams: list[Iterator[list[Cols]]]) -> Iterator[list[Cols]]:
     """The rows of every trace, in parts whose union is in catalog order once sorted by
     ``(onset_ns, trace_id)``: a row goes out when every unfinished trace has a row after it
     (the trace furthest behind is advanced first)."""
     k = len(streams)
-    bufs: list[list[pd.DataFrame]] = [[] for _ in range(k)]
+    bufs: list[list[Cols]] = [[] for _ in range(k)]
     last: list[int | None] = [None] * k  # the last onset each trace gave
     done = [False] * k
     while not all(done):
@@ -197,10 +293,10 @@ def _merged(streams: list[Iterator[list[pd.DataFrame]]]) -> Iterator[list[pd.Dat
         except StopIteration:
             done[i] = True
         else:
-            frames = [f for f in frames if len(f)]
+            frames = [f for f in frames if _len(f)]
             bufs[i].extend(frames)
             if frames:
-                last[i] = int(frames[-1]["onset_ns"].iloc[-1])
+                last[i] = int(frames[-1]["onset_ns"][-1])
         active = [last[j] for j in range(k) if not done[j]]
         if any(v is None for v in active):
             continue
@@ -209,11 +305,13 @@ def _merged(streams: list[Iterator[list[pd.DataFrame]]]) -> Iterator[list[pd.Dat
         for j in range(k):
             if not bufs[j]:
                 continue
-            df = pd.concat(bufs[j], ignore_index=True) if len(bufs[j]) > 1 else bufs[j][0]
-            n = len(df) if cut is None else int(np.searchsorted(df["onset_ns"].to_numpy(), cut))
+            df = bufs[j][0] if len(bufs[j]) == 1 else {
+                c: np.concatenate([b[c] for b in bufs[j]]) for c in bufs[j][0]}
+            m = _len(df)
+            n = m if cut is None else int(np.searchsorted(df["onset_ns"], cut))
             if n:
-                out.append(df.iloc[:n])
-            bufs[j] = [df.iloc[n:].reset_index(drop=True)] if n < len(df) else []
+                out.append(_rows(df, 0, n))
+            bufs[j] = [_rows(df, n)] if n < m else []
         if out:
             yield out
 
@@ -268,7 +366,7 @@ def _take(w: HitWindows, a: int, b: int | None = None) -> HitWindows:
     return HitWindows(start=w.start[sl], trigger=w.trigger[sl], peak=w.peak[sl], end=w.end[sl])
 
 
-def _segment_rows(run: _Run, p: _SegPlan) -> Iterator[list[pd.DataFrame]]:
+def _segment_rows(run: _Run, p: _SegPlan) -> Iterator[list[Cols]]:
     """One segment's catalog rows, a superblock at a time (module docstring)."""
     st = _SegState(run, p)
     for last, w in _superblocks(run, p):
@@ -344,7 +442,7 @@ class _SegState:
         kept1 = np.r_[np.int64(0), kept + 1]
         return _repick(self.x, w1, aic1, b1, kept1, self.aic_kw, self.p.name)[1:]
 
-    def features(self, last: bool) -> list[pd.DataFrame]:
+    def features(self, last: bool) -> list[Cols]:
         """The rows of the final hits waiting (``last`` is kept for the caller's symmetry:
         every final hit is measured now, in the features' own bounded batches, since a hit's
         features do not depend on the batch it is measured in)."""
@@ -355,7 +453,7 @@ class _SegState:
         cols = {c: np.concatenate([r[2][c] for r in self.ready]) for c in self.ready[0][2]}
         self.ready = []
         aic_onset = self.s.picking.onset == "aic"
-        return [self.p.hits(w, aic, cols, aic_onset=aic_onset).frame()]
+        return [self.p.hits(w, aic, cols, aic_onset=aic_onset).columns()]
 
     def finish(self) -> None:
         """The segment's log line and warnings (as the whole segment's)."""

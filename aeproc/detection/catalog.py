@@ -43,17 +43,20 @@ import json
 import os
 import re
 import warnings
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import pandas as pd
 
 from aeproc.core._util import atomic_path, sha256_file
 from aeproc.core._version import __version__
 from aeproc.core.errors import AeprocError, FormatError
 from aeproc.detection.features import OPENAE_COLUMNS
 from aeproc.detection.tails import TAIL_COLUMNS
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 #: Catalog columns: name → (unit, description). ``partial_power_<lo>_<hi>kHz``
 #: columns follow :data:`PARTIAL_POWER`.
@@ -113,6 +116,8 @@ def describe(column: str) -> tuple[str, str]:
 
 def empty_catalog(bands_columns: list[str] | None = None) -> pd.DataFrame:
     """A catalog with no rows and the standard columns and dtypes."""
+    import pandas as pd
+
     cols: dict[str, Any] = {}
     for c in [*COLUMNS, *(bands_columns or [])]:
         if c in _INT_COLS:
@@ -134,6 +139,7 @@ def group_events(df: pd.DataFrame, *, window_s: float) -> pd.DataFrame:
 
     Examples
     --------
+    >>> import pandas as pd
     >>> df = pd.DataFrame({"onset_ns": np.array([0, 500, 3_000, 3_100, 9_000], dtype=np.int64)})
     >>> group_events(df, window_s=1e-6).event_id.tolist()
     [0, 0, 1, 1, 2]
@@ -204,6 +210,8 @@ def _bare(df: pd.DataFrame) -> pd.DataFrame:
     result of an operation on it: a catalog is checked and written from this frame,
     its attrs passed on their own.
     """
+    import pandas as pd
+
     out = pd.DataFrame(df, copy=False)
     out.attrs = {}
     return out
@@ -215,6 +223,8 @@ def _meta(df: pd.DataFrame, attrs: dict[str, Any]) -> dict[str, Any]:
     ``df`` is best a frame without attrs (:func:`_bare`; its own attrs are not used):
     ``attrs`` are the catalog's.
     """
+    import pandas as pd
+
     dup = df.columns[df.columns.duplicated()].tolist()
     if dup:
         raise AeprocError(f"catalog has duplicate columns: {dup}")
@@ -228,9 +238,40 @@ def _meta(df: pd.DataFrame, attrs: dict[str, Any]) -> dict[str, Any]:
         if bad:
             raise AeprocError(f"catalog column {c!r} must hold numbers, booleans or strings only")
         dtypes[str(c)] = str(col.dtype)
+    return _meta_of(len(df), dtypes, attrs)
+
+
+def _meta_columns(cols: Mapping[str, np.ndarray], attrs: dict[str, Any]) -> dict[str, Any]:
+    """:func:`_meta` of a catalog held as column arrays (numbers, booleans, or object arrays
+    of str: the ``str`` columns of the frame the arrays stand for)."""
+    dtypes = {}
+    for c, v in cols.items():
+        if v.dtype.kind not in "biuf" and any(not isinstance(s, str) for s in v):
+            raise AeprocError(f"catalog column {c!r} must hold numbers, booleans or strings only")
+        dtypes[str(c)] = str(v.dtype) if v.dtype.kind in "biuf" else "str"
+    return _meta_of(_n_rows(cols), dtypes, attrs)
+
+
+def _frame_of(cols: Mapping[str, np.ndarray]) -> pd.DataFrame:
+    """The frame a catalog part held as column arrays stands for (object arrays of str as
+    pandas' ``str`` columns, whatever the number of rows)."""
+    import pandas as pd
+
+    return pd.DataFrame({c: pd.Series(v, dtype="str") if v.dtype.kind == "O" else v
+                         for c, v in cols.items()})
+
+
+def _n_rows(part: Any) -> int:
+    """The rows of a catalog part: a DataFrame, or a dict of column arrays."""
+    if isinstance(part, Mapping):
+        return len(next(iter(part.values()))) if part else 0
+    return len(part)
+
+
+def _meta_of(n_rows: int, dtypes: dict[str, str], attrs: dict[str, Any]) -> dict[str, Any]:
     return {
-        "n_rows": len(df),
-        "columns": [str(c) for c in df.columns],
+        "n_rows": n_rows,
+        "columns": list(dtypes),
         "dtypes": dtypes,
         "attrs": json.loads(json.dumps(attrs, default=_jsonable)),
         "aeproc_version": __version__,
@@ -385,16 +426,18 @@ def _save_hdf5(df: pd.DataFrame, path: Path, meta: dict[str, Any]) -> None:
         _h5_meta(g, meta)
 
 
-def _h5_dtype(col: pd.Series) -> Any:
+def _h5_dtype(col: pd.Series | np.ndarray) -> Any:
     """The HDF5 dtype of a catalog column (strings, checked by :func:`_meta`: UTF-8 text,
     explicit for zero rows)."""
     import h5py
 
-    return col.to_numpy().dtype if col.dtype.kind in "biuf" else h5py.string_dtype("utf-8")
+    return np.asarray(col).dtype if col.dtype.kind in "biuf" else h5py.string_dtype("utf-8")
 
 
-def _h5_values(col: pd.Series) -> np.ndarray:
+def _h5_values(col: pd.Series | np.ndarray) -> np.ndarray:
     """The values of a catalog column as an HDF5 dataset takes them."""
+    if isinstance(col, np.ndarray):
+        return col if col.dtype.kind in "biuf" else col.astype(object, copy=False)
     return col.to_numpy() if col.dtype.kind in "biuf" else col.to_numpy(dtype=object)
 
 
@@ -405,10 +448,11 @@ def _h5_describe(ds: Any, column: str) -> None:
     ds.attrs["description"] = desc
 
 
-def _h5_columns(g: Any, parts: list[pd.DataFrame]) -> None:
+def _h5_columns(g: Any, parts: list[Any]) -> None:
     """One dataset per column in the group ``g``, all rows at once: the rows of ``parts``
-    (consecutive frames with the same columns and dtypes), one after the other."""
-    for c in parts[0].columns:
+    (consecutive frames, or dicts of column arrays, with the same columns and dtypes), one
+    after the other."""
+    for c in parts[0]:
         values = [_h5_values(p[c]) for p in parts]
         data = values[0] if len(values) == 1 else np.concatenate(values)
         ds = g.create_dataset(str(c), data=data, dtype=_h5_dtype(parts[0][c]))
@@ -454,6 +498,8 @@ def load(path: str | os.PathLike[str], *, format: str | None = None) -> pd.DataF
 
 
 def _restore(cols: dict[str, Any], meta: dict[str, Any], path: Path) -> pd.DataFrame:
+    import pandas as pd
+
     df = pd.DataFrame({c: cols[c] for c in meta["columns"]})
     for c, dt in meta["dtypes"].items():
         if str(df[c].dtype) != dt:
@@ -512,6 +558,8 @@ def _load_parquet(path: Path) -> pd.DataFrame:
 
 
 def _load_csv(path: Path) -> pd.DataFrame:
+    import pandas as pd
+
     side = sidecar_path(path)
     if side.is_file():
         return _load_csv_pair(path, side)
@@ -557,6 +605,8 @@ def _load_csv_pair(path: Path, side: Path) -> pd.DataFrame:
 
 
 def _read_csv_table(fh: Any, meta: dict[str, Any], path: Path) -> pd.DataFrame:
+    import pandas as pd
+
     dtypes = meta["dtypes"]
     str_cols = [c for c, d in dtypes.items() if d in ("str", "string", "object")]
     raw = pd.read_csv(

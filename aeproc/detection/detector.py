@@ -29,8 +29,6 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-import pandas as pd
-
 from aeproc.core._util import get_logger, sha256_file
 from aeproc.core.errors import AeprocError
 from aeproc.core.outputs import check_output
@@ -54,8 +52,10 @@ from aeproc.detection.stalta import characteristic, onsets
 from aeproc.settings.detection import Detection
 
 if TYPE_CHECKING:
+    import pandas as pd
     from obspy import Stream, Trace
 
+    from aeproc.detection._streaming import Written
     from aeproc.detection.noise import TraceThreshold
 
 __all__ = [
@@ -278,8 +278,9 @@ def detect_to_file(
     progress: bool = False,
     inputs: list[dict[str, Any]] | None = None,
     part_rows: int = PART_ROWS,
+    frame: bool = True,
     **options: Any,
-) -> pd.DataFrame:
+) -> pd.DataFrame | Written:
     """:func:`detect` and :func:`aeproc.detection.catalog.save`, in memory that does not
     grow with the record: each trace is detected, measured and written a superblock
     (:data:`aeproc.detection._streaming.SUPERBLOCK_SAMPLES`) at a time
@@ -291,7 +292,9 @@ def detect_to_file(
     catalog also holds up to 65 536 rows (one chunk, ~18 MB) until they fill a chunk or the
     file is closed, so a small catalog is written unchunked, as ``save`` writes it.
     Parameters as :func:`detect`; ``output`` the catalog file (``.h5``, ``.parquet`` or
-    ``.csv``); ``part_rows`` the most rows written at once.
+    ``.csv``); ``part_rows`` the most rows written at once; ``frame=False``: return a
+    :class:`~aeproc.detection._streaming.Written` summary instead of a frame (an HDF5
+    catalog is then written without importing pandas, as ``aeproc detect`` does).
 
     Returns
     -------
@@ -304,7 +307,7 @@ def detect_to_file(
     return write_catalog(data, settings, output=output, roles=roles,
                          rate=displacement_rate_m_per_s, chunk_samples=chunk_samples,
                          progress=progress, inputs=inputs, part_rows=part_rows,
-                         options=options)
+                         options=options, frame=frame)
 
 
 def _experiment_files(exp: Any, toml_path: Path) -> list[Path]:

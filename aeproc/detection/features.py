@@ -41,19 +41,21 @@ import itertools
 import threading
 from collections.abc import Iterator
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
-import pandas as pd
 
 from aeproc.core.errors import AeprocError
 from aeproc.detection.blocks import read_block
 from aeproc.detection.hits import HitWindows, amplitude_dBAE, check_fs
 from aeproc.settings.detection import DEFAULT_BAND_FRACTIONS, Features
 
+if TYPE_CHECKING:
+    import pandas as pd
+
 __all__ = ["OPENAE_COLUMNS", "SPECTRUM_CONVENTIONS", "SpectrumConvention", "band_column",
-           "default_bands", "feature_batches", "hit_features", "spectrum_convention",
-           "trace_bands"]
+           "default_bands", "feature_batches", "hit_feature_columns", "hit_features",
+           "spectrum_convention", "trace_bands"]
 
 
 @dataclass(frozen=True)
@@ -327,6 +329,26 @@ def hit_features(
     >>> int(df.counts[0]), round(float(df.average_frequency_Hz[0]) / 1e3)
     (100, 100)
     """
+    import pandas as pd
+
+    return pd.DataFrame(hit_feature_columns(
+        x, windows, fs=fs, threshold_V=threshold_V, gain_dB=gain_dB, features=features,
+        batch_samples=batch_samples, name=name, **options))
+
+
+def hit_feature_columns(
+    x: Any,
+    windows: HitWindows,
+    *,
+    fs: float,
+    threshold_V: float | None,
+    gain_dB: float = 0.0,
+    features: Features | None = None,
+    batch_samples: int = 1 << 22,
+    name: str = "x",
+    **options: Any,
+) -> dict[str, np.ndarray]:
+    """:func:`hit_features` as a dict of column arrays, in the same order (no pandas)."""
     fs = check_fs(fs)
     base = Features() if features is None else features
     if not isinstance(base, Features):  # before with_options: a str has none
@@ -359,7 +381,7 @@ def hit_features(
         if feat.openae:
             out.update(_openae_time(block, s, e, fs=fs))
         parts.append(out)
-    return _frame(windows, parts, fs=fs, gain_dB=gain_dB, spec=spec)
+    return _columns(windows, parts, fs=fs, gain_dB=gain_dB, spec=spec)
 
 
 def _time_features(block: np.ndarray, s: np.ndarray, e: np.ndarray, p: np.ndarray,
@@ -383,9 +405,9 @@ def _time_features(block: np.ndarray, s: np.ndarray, e: np.ndarray, p: np.ndarra
             "counts": counts[:, 0].copy(), "counts_to_peak": counts[:, 1].copy()}
 
 
-def _frame(windows: HitWindows, parts: list[dict[str, np.ndarray]], *, fs: float,
-           gain_dB: float, spec: _Spectral) -> pd.DataFrame:
-    """The features of all batches as one DataFrame, in the catalog's column order."""
+def _columns(windows: HitWindows, parts: list[dict[str, np.ndarray]], *, fs: float,
+             gain_dB: float, spec: _Spectral) -> dict[str, np.ndarray]:
+    """The features of all batches as one column per feature, in the catalog's order."""
     def col(name: str, dtype: Any = np.float64) -> np.ndarray:
         return np.concatenate([q[name] for q in parts]) if parts else np.empty(0, dtype)
 
@@ -417,7 +439,7 @@ def _frame(windows: HitWindows, parts: list[dict[str, np.ndarray]], *, fs: float
     }
     for name in spec.columns():
         cols[name] = col(name)
-    return pd.DataFrame(cols)
+    return cols
 
 
 def _openae_time(block: np.ndarray, s: np.ndarray, e: np.ndarray, *, fs: float

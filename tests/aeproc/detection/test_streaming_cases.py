@@ -186,7 +186,7 @@ def test_onsets_out_of_order_are_an_error_naming_the_trace(tmp_path, monkeypatch
 
     def reversed_rows(run, p):
         for frames in real(run, p):
-            yield [f.iloc[::-1].reset_index(drop=True) for f in frames]
+            yield [{c: v[::-1] for c, v in f.items()} for f in frames]  # column arrays
 
     monkeypatch.setattr(_streaming, "_segment_rows", reversed_rows)
     out = tmp_path / "cat.parquet"
