@@ -166,7 +166,10 @@ class PowerLawFit:
 def _log_suffix(xs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``log xs`` and its suffix sums ``S[i] = Σ_{j ≥ i} log xs[j]`` (``S[n] = 0``)."""
     lx = np.log(xs)
-    return lx, np.r_[np.cumsum(lx[::-1])[::-1], 0.0]
+    suffix = np.empty(lx.size + 1)
+    suffix[-1] = 0.0
+    np.cumsum(lx[::-1], out=suffix[-2::-1])  # written in place, reversed: the same additions
+    return lx, suffix
 
 
 def _alpha_ks(xs: np.ndarray, cand: np.ndarray, *, chunk: int = 64,
@@ -226,9 +229,6 @@ def _argmin_ks(
 
     n = xs.size
     lx, suffix = _log_suffix(xs)
-    m = n - cand
-    with np.errstate(divide="ignore"):
-        alpha = 1 + m / (suffix[cand] - m * lx[cand])
     cand = np.ascontiguousarray(cand, dtype=np.int64)
     dist = np.empty(cand.size)
     done = np.zeros(cand.size, dtype=np.bool_)
@@ -239,22 +239,24 @@ def _argmin_ks(
     # the rest, interval by interval of the grid (lowest distance at either end first),
     # each from its better end: D* falls early, so most candidates drop after a few points
     left, right = dist[pos[:-1]], dist[pos[1:]]
-    parts = []
+    order = np.empty(cand.size - pos.size, dtype=np.int64)  # every candidate off the grid
+    at = 0
     for i in np.argsort(np.minimum(left, right), kind="stable"):
         lo, hi = pos[i] + 1, pos[i + 1]
         if hi > lo:
-            fwd = left[i] <= right[i]
-            parts.append(np.arange(lo, hi) if fwd else np.arange(hi - 1, lo - 1, -1))
-    if parts:
-        _stats_kernels.scan(lx, suffix, cand, np.concatenate(parts), d_star, _KS_MARGIN, dist,
-                            done, hint)
+            order[at : at + hi - lo] = (np.arange(lo, hi) if left[i] <= right[i]
+                                        else np.arange(hi - 1, lo - 1, -1))
+            at += hi - lo
+    if order.size:
+        _stats_kernels.scan(lx, suffix, cand, order, d_star, _KS_MARGIN, dist, done, hint)
     if not done.any():
         return None  # every distance exceeds cap + margin
     d_min = dist[done].min()
     if cap is not None and d_min + _KS_MARGIN < cap:
         # below the cap beyond round-off: the compiled distance answers the caller
         k = int(np.flatnonzero(done & (dist == d_min))[0])
-        return k, float(alpha[k]), float(d_min)
+        mk = n - cand[k]  # α̂ as _alpha_ks computes it (the same operations: the same bits)
+        return k, float(1 + mk / (suffix[cand[k]] - mk * lx[cand[k]])), float(d_min)
     near = np.flatnonzero(done & (dist <= d_min + _KS_MARGIN))
     a, Dn = _alpha_ks(xs, cand[near], logs=(lx, suffix))
     q = int(np.argmin(Dn))
@@ -286,6 +288,7 @@ def _fit(
     first = np.flatnonzero(np.r_[True, xs[1:] > xs[:-1]])  # first index of each distinct value
     # a tail must hold two distinct values: on one repeated value α̂ = ∞ and D is NaN
     cand = first[(n - first >= min_tail) & (xs[first] < xs[-1])]
+    del first  # (n int64s fewer while the scan runs)
     if cand.size == 0:
         raise AeprocError(f"{n} values leave no x_min with ≥ min_tail={min_tail} values, of "
                           "at least two distinct values, in the tail")

@@ -202,3 +202,13 @@ def test_bootstrap_cap_changes_no_p_value(monkeypatch, n_cand):
     without = fit_power_law(x, **kw, rng=np.random.default_rng(4))
     assert with_cap == without
     assert 0 < with_cap.p_value < 1  # some refits on each side of D (else the cap is untested)
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 1000, 100_001])
+def test_log_suffix_is_the_reversed_cumulative_sum(n):
+    # the suffix sums are written in place into a reversed view: the same additions, in the
+    # same order, as the reversed cumsum of the reversed logs (bit for bit)
+    xs = np.sort(np.random.default_rng(n).pareto(1.5, n) + 1.0)
+    lx, suffix = _log_suffix(xs)
+    assert np.array_equal(lx, np.log(xs))
+    assert np.array_equal(suffix, np.r_[np.cumsum(np.log(xs)[::-1])[::-1], 0.0])
